@@ -5,11 +5,13 @@ to ONNX in the YOLOv8 layout ([1, 4 + C, N]) for `handover detect --detector onn
 1. Make the data (YOLO format) with the handover binary:
 
        handover dataset sim --scenes 500 --seed 20000 --out DATA/sim
-       handover dataset sim --scenes 60 --seed 90000 --val-every 1 --out DATA/test
+       handover dataset sim --scenes 1500 --seed 20500 --val-every 0 --out DATA/sim_extra
+       handover dataset sim --scenes 200 --seed 60000 --val-every 1 --out DATA/test
 
    DATA/sim/{camera,pseudo_view}/ are the training sets (every 5th scene held
-   out for validation during training); DATA/test/ comes from other seeds and is
-   used only for the accuracy reported in the model card.
+   out for validation during training); DATA/sim_extra/ adds training images
+   (--extra-train); DATA/test/ comes from other seeds and is used only for the
+   accuracy reported in the model card.
 
 2. Install the training packages into a virtual environment outside the
    repository (torch and ultralytics from PyPI, several GB):
@@ -17,9 +19,18 @@ to ONNX in the YOLOv8 layout ([1, 4 + C, N]) for `handover detect --detector onn
        python3 -m venv ~/.cache/handover/train-venv
        ~/.cache/handover/train-venv/bin/pip install ultralytics==8.4.190 onnx==1.23.2 onnxruntime==1.31.1
 
-3. Train (CPU, one thread, seeded):
+3. Train (CPU, one thread per detector, seeded; the two can run side by side).
+   The shipped models were trained in two stages, the second continuing from
+   the first's weights (--init) with the extra camera images:
 
-       ~/.cache/handover/train-venv/bin/python scripts/train_detectors.py --data DATA --out models
+       PY=~/.cache/handover/train-venv/bin/python
+       $PY scripts/train_detectors.py --data DATA --work RUNS1 --scale 0.5 --out models
+       $PY scripts/train_detectors.py --data DATA --work RUNS2 --init RUNS1 --only pseudo_view --minutes 85 --out models
+       $PY scripts/train_detectors.py --data DATA --work RUNS2 --init RUNS1 --only camera --minutes 95 \
+           --cache --extra-train DATA/sim_extra --out models
+
+   models/training_report.json records each run (data, epochs, time, held-out
+   accuracy through PyTorch and through ONNX Runtime).
 
 The architecture is built from a YAML written here (a width-reduced YOLOv8), not
 from downloaded weights, and everything runs offline: this script sets
@@ -91,6 +102,21 @@ def count(dataset: Path, split: str):
     return len(labels), boxes
 
 
+def training_data_yaml(train_set: Path, extra_sets, out: Path) -> Path:
+    """The dataset's data.yaml, with the training images of `extra_sets` added to its train split."""
+    if not extra_sets:
+        return train_set / "data.yaml"
+    names = read_classes(train_set)
+    for extra in extra_sets:
+        if read_classes(extra) != names:
+            raise SystemExit(f"{extra}: its classes differ from {train_set}'s")
+    train = [str((train_set / "images" / "train").resolve())] + [str((e / "images" / "train").resolve()) for e in extra_sets]
+    lines = [f"path: {train_set.resolve()}", "train:"] + [f"  - {t}" for t in train] + ["val: images/val", "names:"]
+    lines += [f"  {i}: {n}" for i, n in enumerate(names)]
+    out.write_text("\n".join(lines) + "\n")
+    return out
+
+
 def epochs_run(run_dir: Path):
     """Epochs in ultralytics' results.csv (the final weights no longer record it)."""
     results = run_dir / "results.csv"
@@ -117,6 +143,20 @@ def main():
     parser.add_argument("--only", choices=sorted(DETECTORS), help="train only this detector")
     parser.add_argument("--minutes", type=float, help="training time per detector (overrides the defaults)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--init",
+        type=Path,
+        help="continue from earlier weights: DIR/<detector>/weights/last.pt of a previous --work folder",
+    )
+    parser.add_argument(
+        "--extra-train",
+        type=Path,
+        action="append",
+        default=[],
+        help="another `handover dataset sim` folder (made with --val-every 0) whose images join the training split",
+    )
+    parser.add_argument("--cache", action="store_true", help="keep the decoded training images in memory")
+    parser.add_argument("--scale", type=float, default=0.25, help="random rescale augmentation (+/- fraction)")
     args = parser.parse_args()
 
     import torch
@@ -138,10 +178,13 @@ def main():
         yaml_path.write_text(ARCHITECTURE.format(nc=len(classes), width=spec["width"]))
         minutes = args.minutes or spec["minutes"]
 
-        model = YOLO(str(yaml_path), task="detect")
+        initial = args.init / name / "weights" / "last.pt" if args.init else None
+        model = YOLO(str(initial), task="detect") if initial else YOLO(str(yaml_path), task="detect")
         start = time.time()
+        data_yaml = training_data_yaml(train_set, [extra / name for extra in args.extra_train], args.work / f"{name}_data.yaml")
         model.train(
-            data=str(train_set / "data.yaml"),
+            data=str(data_yaml),
+            cache="ram" if args.cache else False,
             imgsz=spec["imgsz"],
             batch=spec["batch"],
             epochs=1000,  # bounded by `time` below
@@ -150,7 +193,7 @@ def main():
             workers=0,
             seed=args.seed,
             deterministic=True,
-            pretrained=False,
+            pretrained=bool(initial),
             amp=False,
             plots=False,
             project=str(args.work.resolve()),
@@ -162,6 +205,9 @@ def main():
             fliplr=0.5,
             mosaic=1.0,
             close_mosaic=2,
+            # The camera looks from a fixed height: objects change size little, and small
+            # ones (a pen, a lemon) vanish when shrunk by half.
+            scale=args.scale,
             patience=1000,
         )
         train_seconds = time.time() - start
@@ -182,10 +228,13 @@ def main():
             "imgsz": spec["imgsz"],
             "width_multiple": spec["width"],
             "parameters": sum(p.numel() for p in model.model.parameters()),
-            "train_images_boxes": count(train_set, "train"),
+            "train_images_boxes": [sum(n) for n in zip(*(count(d, "train") for d in [train_set] + [e / name for e in args.extra_train]))],
+            "extra_training_sets": [str(e) for e in args.extra_train],
             "val_images_boxes": count(train_set, "val"),
             "test_images_boxes": count(test_set, "val"),
             "train_seconds": round(train_seconds),
+            "continued_from": str(initial) if initial else None,
+            "scale_augmentation": args.scale,
             "epochs_completed": epochs_run(args.work / name),
             "test_pt": metrics_of(held_out),
             "test_onnx": metrics_of(held_out_onnx),

@@ -3,6 +3,7 @@
 
 mod common;
 use common::*;
+use std::process::Command;
 
 #[test]
 fn detect_finds_the_requested_target_and_writes_boxes_and_a_preview() {
@@ -14,7 +15,7 @@ fn detect_finds_the_requested_target_and_writes_boxes_and_a_preview() {
     let target = truth["objects"][0]["class"].as_str().expect("class").to_string();
     let out = dir.path().join("boxes.json");
     let preview = dir.path().join("preview.png");
-    ok(&handover(&["detect", "--frame", s, "--target", &target, "--out", out.to_str().expect("utf-8"), "--preview", preview.to_str().expect("utf-8")]));
+    ok(&handover(&["detect", "--detector", "ground-truth", "--frame", s, "--target", &target, "--out", out.to_str().expect("utf-8"), "--preview", preview.to_str().expect("utf-8")]));
     let boxes: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("json");
     let detections = boxes["detections"].as_array().expect("detections");
     assert_eq!(detections.len(), 1, "{boxes}");
@@ -37,7 +38,7 @@ fn detect_on_a_plain_frame_folder_explains_what_the_ground_truth_detector_needs(
     let s = scene.to_str().expect("utf-8");
     ok(&handover(&["sim", "scene", "--seed", "1", "--objects", "1", "--out", s]));
     std::fs::remove_file(scene.join("ground_truth.json")).expect("remove");
-    let result = handover(&["detect", "--frame", s, "--out", dir.path().join("b.json").to_str().expect("utf-8")]);
+    let result = handover(&["detect", "--detector", "ground-truth", "--frame", s, "--out", dir.path().join("b.json").to_str().expect("utf-8")]);
     assert!(!result.status.success());
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(stderr.contains("ground_truth.json") && !stderr.contains("panicked"), "{stderr}");
@@ -49,7 +50,7 @@ fn eval_detect_scores_rcv_against_the_pca_baseline_and_annotate_labels_frames() 
     let scenes = dir.path().join("scenes");
     ok(&handover(&["sim", "scenes", "--count", "4", "--seed", "500", "--out", scenes.to_str().expect("utf-8")]));
     let json = dir.path().join("eval.json");
-    let table = ok(&handover(&["eval", "detect", "--scenes", scenes.to_str().expect("utf-8"), "--json", json.to_str().expect("utf-8")]));
+    let table = ok(&handover(&["eval", "detect", "--detector", "ground-truth", "--scenes", scenes.to_str().expect("utf-8"), "--json", json.to_str().expect("utf-8")]));
     assert!(table.contains("mAP@0.25") && table.contains("pca-baseline"), "{table}");
     let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
     assert_eq!(report["scenes"], 4);
@@ -60,7 +61,32 @@ fn eval_detect_scores_rcv_against_the_pca_baseline_and_annotate_labels_frames() 
     assert!(map(rcv) > 0.8 && map(rcv) > map(baseline), "rcv {} vs baseline {}", map(rcv), map(baseline));
 
     let labels = dir.path().join("labels");
-    let said = ok(&handover(&["annotate", "--frames", scenes.to_str().expect("utf-8"), "--out", labels.to_str().expect("utf-8")]));
+    let said = ok(&handover(&["annotate", "--detector", "ground-truth", "--frames", scenes.to_str().expect("utf-8"), "--out", labels.to_str().expect("utf-8")]));
     assert!(said.contains("3D boxes for 4 frames"), "{said}");
     assert_eq!(std::fs::read_dir(&labels).expect("labels").count(), 4);
+}
+
+#[test]
+fn detect_runs_the_shipped_models_by_default_and_names_a_missing_one() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let scene = dir.path().join("scene");
+    let s = scene.to_str().expect("utf-8");
+    ok(&handover(&["sim", "scene", "--seed", "4", "--objects", "1", "--classes", "large_cylinder", "--out", s]));
+    std::fs::remove_file(scene.join("ground_truth.json")).expect("remove"); // a plain recorded frame
+    let out = dir.path().join("boxes.json");
+    ok(&handover(&["detect", "--frame", s, "--target", "large_cylinder", "--out", out.to_str().expect("utf-8")]));
+    let boxes: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("json");
+    assert_eq!(boxes["detector"], "camera.onnx + pseudo_view.onnx", "{boxes}");
+    let found = boxes["detections"].as_array().expect("detections");
+    assert!(found.iter().all(|d| d["class"] == "large_cylinder"), "{boxes}");
+
+    let missing = dir.path().join("no_such_model.onnx");
+    let result = Command::new(env!("CARGO_BIN_EXE_handover"))
+        .args(["detect", "--frame", s, "--out", out.to_str().expect("utf-8")])
+        .env("HANDOVER_CAMERA_MODEL", &missing)
+        .output()
+        .expect("runs");
+    assert!(!result.status.success());
+    let stderr = text(&result.stderr);
+    assert!(stderr.contains("no_such_model.onnx") && !stderr.contains("panicked"), "{stderr}");
 }

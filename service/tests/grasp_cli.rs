@@ -11,7 +11,7 @@ fn grasp_writes_scored_grasps_with_tool_poses_and_explains_an_absent_target() {
     ok(&handover(&["sim", "scene", "--seed", "4", "--objects", "2", "--classes", "small_box,jar", "--out", s]));
     let out = dir.path().join("grasps.json");
     let preview = dir.path().join("grasps.png");
-    ok(&handover(&["grasp", "--frame", s, "--target", "small_box", "--out", out.to_str().expect("utf-8"), "--preview", preview.to_str().expect("utf-8")]));
+    ok(&handover(&["grasp", "--detector", "ground-truth", "--frame", s, "--target", "small_box", "--out", out.to_str().expect("utf-8"), "--preview", preview.to_str().expect("utf-8")]));
     let json: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("json");
     let grasps = json["grasps"].as_array().expect("grasps");
     assert!(!grasps.is_empty());
@@ -24,7 +24,7 @@ fn grasp_writes_scored_grasps_with_tool_poses_and_explains_an_absent_target() {
     }
     assert!(preview.is_file());
 
-    let absent = handover(&["grasp", "--frame", s, "--target", "mug", "--out", out.to_str().expect("utf-8")]);
+    let absent = handover(&["grasp", "--detector", "ground-truth", "--frame", s, "--target", "mug", "--out", out.to_str().expect("utf-8")]);
     assert!(!absent.status.success());
     let stderr = String::from_utf8_lossy(&absent.stderr);
     assert!(stderr.contains("mug") && !stderr.contains("panicked"), "{stderr}");
@@ -45,4 +45,24 @@ fn grasp_trials_report_success_per_family_and_the_executed_scores() {
     }
     let executed = report["score_histogram"].as_array().expect("bins").iter().map(|b| b.as_u64().expect("count")).sum::<u64>();
     assert!(executed >= report["overall"]["successes"].as_u64().expect("count"));
+}
+
+#[test]
+fn grasp_trials_retry_a_failed_grasp_and_run_with_the_shipped_detectors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let json = dir.path().join("trials.json");
+    // Seeds 3000-3005 with the trained models and up to three attempts, as the service grasps.
+    let table = ok(&handover(&[
+        "sim", "grasp-trials", "--trials", "6", "--seed", "3000", "--attempts", "3", "--detector", "onnx", "--json", json.to_str().expect("utf-8"),
+    ]));
+    assert!(table.contains("within 3 attempt(s)") && table.contains("at the first"), "{table}");
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
+    assert_eq!(report["detector"], "onnx");
+    let count = |key: &str| report[key]["successes"].as_u64().expect("count");
+    assert!(count("overall") >= count("first_attempt"), "{report}");
+    for t in report["trials"].as_array().expect("trials") {
+        let attempts = t["attempts"].as_u64().expect("attempts");
+        assert!((0..=3).contains(&attempts), "{t}");
+        assert!(t["success"].as_bool().expect("bool") || t["failure"].is_string(), "a failed trial says why: {t}");
+    }
 }

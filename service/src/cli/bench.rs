@@ -31,6 +31,8 @@ use crate::handover_trials::{
 pub enum BenchCommand {
     /// Load benchmark of `handover serve` on loopback against a bare axum endpoint: throughput, latency, event fan-out.
     Service(super::bench_service::BenchServiceArgs),
+    /// RCV's time per frame with the shipped 2D detectors: one target and a full scene, inference against geometry.
+    Detect(super::bench_detect::BenchDetectArgs),
     /// Direct handovers into a moving hand: Deep-MPC against PI (thesis Table 7.2).
     Handover(HandoverBenchArgs),
     /// Fig. 7.5: residual vs direct transition model, online, on the same transitions.
@@ -243,6 +245,7 @@ pub fn run(command: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Handover(args) => handover(&args),
         BenchCommand::TransitionModels(args) => transition_models(&args),
         BenchCommand::Service(args) => super::bench_service::run(&args),
+        BenchCommand::Detect(args) => super::bench_detect::run(&args),
     }
 }
 

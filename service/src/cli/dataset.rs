@@ -903,7 +903,6 @@ mod tests {
     }
 
     #[test]
-    #[ignore = "needs models/camera.onnx and models/pseudo_view.onnx, trained by scripts/train_detectors.py (not shipped yet: see models/ in the issue notes)"]
     fn the_shipped_models_run_rcv_end_to_end() {
         use super::super::detect::{DetectorChoice, load_frame};
         use robot_io::sim::scene_folder::write_scene_folder;
@@ -922,7 +921,7 @@ mod tests {
         let rcv = Rcv { image_detector: loaded.detector.as_ref(), view_detector: loaded.detector.as_ref(), config };
         let out = rcv.detect(&loaded.frame, None).expect("runs");
         // The shipped models find this cylinder and RCV converges on it (a retrained model
-        // may need another scene: many objects are still missed, see models/README.md).
+        // may need another scene: models/README.md gives each class's accuracy).
         let truth = rendered.truth.objects[0].box_in_camera.to_box().expect("box");
         let found = out.detections.iter().find(|d| d.class == "large_cylinder").expect("the cylinder is detected");
         let iou = handover_core::geometry::iou_3d(&found.box_in_camera, &truth);

@@ -49,7 +49,7 @@ pub struct DetectArgs {
     #[arg(long)]
     pub preview: Option<PathBuf>,
     /// The 2D detectors.
-    #[arg(long, value_enum, default_value_t = DetectorChoice::GroundTruth)]
+    #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
     /// RCV thresholds as a JSON file (any subset of the fields of `RcvConfig`).
     #[arg(long)]
@@ -78,19 +78,8 @@ pub fn load_frame(dir: &Path, choice: DetectorChoice) -> anyhow::Result<LoadedFr
             Box::new(GroundTruthDetector::new(mask.width, mask.height, mask.ids, object_classes(&truth))?)
         }
         DetectorChoice::Onnx => {
-            // Relative model paths are taken from the current directory, else from the workspace root.
-            let model = |var: &str, default: &str| -> PathBuf {
-                let path = std::env::var_os(var).map_or_else(|| PathBuf::from(default), PathBuf::from);
-                let in_workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&path);
-                if path.is_relative() && !path.exists() && in_workspace.exists() { in_workspace } else { path }
-            };
-            let camera = model("HANDOVER_CAMERA_MODEL", "models/camera.onnx");
-            let view = model("HANDOVER_VIEW_MODEL", "models/pseudo_view.onnx");
-            use handover_core::onnx_detector::{CameraAndViewDetectors, OnnxDetectorConfig};
-            // RCV filters camera detections by its own min_score and picks one pseudo-view
-            // detection of the frustum's class per view, so a low threshold only adds candidates.
-            let config = OnnxDetectorConfig { score_threshold: 0.1, ..OnnxDetectorConfig::default() };
-            Box::new(CameraAndViewDetectors::load(&camera, &view, &config)?)
+            let (camera, view) = crate::robot::perception::model_paths();
+            Box::new(crate::robot::perception::load_models(&camera, &view)?)
         }
     };
     Ok(LoadedFrame { frame: folder.frame, base_from_camera: folder.base_from_camera, detector })
@@ -194,7 +183,7 @@ pub struct EvalDetectArgs {
     #[arg(long)]
     pub scenes: PathBuf,
     /// The 2D detectors.
-    #[arg(long, value_enum, default_value_t = DetectorChoice::GroundTruth)]
+    #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
     /// Write the metrics as JSON here too.
     #[arg(long)]
@@ -447,7 +436,7 @@ pub struct AnnotateArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// The 2D detectors.
-    #[arg(long, value_enum, default_value_t = DetectorChoice::GroundTruth)]
+    #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
     /// Keep only converged boxes (for a dataset of confident labels).
     #[arg(long)]

@@ -13,6 +13,7 @@ use handover_core::grasp::{
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::refine_box_with_points;
 use handover_core::gripper_geometry::XARM_GRIPPER;
+use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
 use handover_core::{BoxRecord, CameraIntrinsics, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
@@ -138,7 +139,7 @@ pub struct GraspArgs {
     #[arg(long)]
     pub preview: Option<PathBuf>,
     /// The 2D detectors for RCV.
-    #[arg(long, value_enum, default_value_t = DetectorChoice::GroundTruth)]
+    #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
     /// The planner.
     #[arg(long, value_enum, default_value_t = GraspMethod::Goalgrasp)]
@@ -269,11 +270,31 @@ pub struct GraspTrialsArgs {
     /// Write the results as JSON here too.
     #[arg(long)]
     pub json: Option<PathBuf>,
+    /// Grasp attempts per trial, as the service makes them: after a grasp that
+    /// holds nothing the gripper opens and backs off, the second attempt takes
+    /// the plan's next grasp, the third and later ones detect and plan afresh.
+    /// The report gives first-attempt success beside success within the attempts.
+    #[arg(long, default_value_t = 1)]
+    pub attempts: usize,
+    /// RCV's 2D detectors: the simulator's labels (measures the planner on its
+    /// own) or the shipped models (the whole pipeline).
+    #[arg(long, value_enum, default_value_t = TrialDetector::GroundTruth)]
+    pub detector: TrialDetector,
     /// Explain each trial from the simulator's ground truth (never seen by the
     /// planner): the detected box's error against the true one, and the grasp
     /// rule's verdict on every planned grasp at its planned pose.
     #[arg(long)]
     pub diagnose: bool,
+}
+
+/// The 2D detectors of the grasp trials.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TrialDetector {
+    /// The simulator's 2D labels.
+    GroundTruth,
+    /// The trained models of `models/`.
+    Onnx,
 }
 
 /// What `--diagnose` adds to a trial: ground truth against the plan.
@@ -307,11 +328,13 @@ pub struct TrialResult {
     pub objects: usize,
     /// Measured occlusion of the target.
     pub occlusion: f64,
-    /// Whether the target was held after the lift.
+    /// Whether the target was held after a lift, within the attempts.
     pub success: bool,
+    /// Attempts made (the successful one, or all of them).
+    pub attempts: usize,
     /// Why not.
     pub failure: Option<String>,
-    /// Score of the executed grasp.
+    /// Score of the first executed grasp.
     pub score: Option<f64>,
     /// Grasps the planner returned.
     pub grasps: usize,
@@ -451,8 +474,14 @@ impl Tally {
 pub struct TrialsReport {
     /// The planner.
     pub method: GraspMethod,
-    /// All trials.
+    /// All trials, success within the attempts.
     pub overall: Tally,
+    /// All trials, success at the first attempt.
+    pub first_attempt: Tally,
+    /// Attempts allowed per trial.
+    pub attempts: usize,
+    /// The 2D detectors.
+    pub detector: TrialDetector,
     /// Per target class.
     pub per_class: BTreeMap<String, Tally>,
     /// Per shape family (thesis Table 6.1).
@@ -471,7 +500,12 @@ pub struct TrialsReport {
     pub trials: Vec<TrialResult>,
 }
 
-fn one_trial(seed: u64, args: &GraspTrialsArgs, kinematics: &XArm7Kinematics) -> anyhow::Result<Option<TrialResult>> {
+fn one_trial(
+    seed: u64,
+    args: &GraspTrialsArgs,
+    kinematics: &XArm7Kinematics,
+    models: Option<&CameraAndViewDetectors>,
+) -> anyhow::Result<Option<TrialResult>> {
     use rand::{Rng, SeedableRng};
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x9a5b);
     let count = args.objects.unwrap_or_else(|| rng.random_range(1..=8));
@@ -481,14 +515,6 @@ fn one_trial(seed: u64, args: &GraspTrialsArgs, kinematics: &XArm7Kinematics) ->
     let scene = generated.scene.clone();
     let target = scene.object(TARGET_ID).context("target")?.clone();
     let cell = SimCell::new(scene.clone(), seed);
-    let rendered = cell.render_now();
-    let mask = &rendered.instances;
-    let detector = handover_core::rcv::ground_truth_detector::GroundTruthDetector::new(
-        mask.width,
-        mask.height,
-        mask.ids.clone(),
-        object_classes(&rendered.truth),
-    )?;
     let mut result = TrialResult {
         seed,
         class: target.class.name().into(),
@@ -496,6 +522,7 @@ fn one_trial(seed: u64, args: &GraspTrialsArgs, kinematics: &XArm7Kinematics) ->
         objects: count,
         occlusion: generated.target_occlusion,
         success: false,
+        attempts: 0,
         failure: None,
         score: None,
         grasps: 0,
@@ -504,20 +531,41 @@ fn one_trial(seed: u64, args: &GraspTrialsArgs, kinematics: &XArm7Kinematics) ->
         diagnosis: None,
     };
     let base_from_camera = scene.camera.base_from_camera;
-    let config = rcv_config(None, Some(&base_from_camera))?;
-    let rcv = Rcv { image_detector: &detector, view_detector: &detector, config };
-    let start = Instant::now();
-    let detections = rcv.detect(&rendered.frame, None)?.detections;
-    result.rcv_ms = start.elapsed().as_secs_f64() * 1000.0;
     let context = scene_context(&base_from_camera, scene.table.height);
-    let objects = scene_objects(&rendered.frame, &detections, &context);
-    let start = Instant::now();
-    let planned = plan(args.method, &objects, target.class.name(), &context, kinematics);
-    result.grasp_ms = start.elapsed().as_secs_f64() * 1000.0;
-    if args.diagnose {
-        result.diagnosis = diagnose(&scene, &target, &objects, planned.as_ref().ok());
-    }
-    let planned = match planned {
+    // Detects and plans on a frame of the cell as it is now.
+    let perceive_and_plan = |rendered: &robot_io::sim::render::Rendered, result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
+        let ground_truth;
+        let detector: &dyn handover_core::detector2d::Detector2d = match (args.detector, models) {
+            (TrialDetector::Onnx, Some(models)) => models,
+            _ => {
+                let mask = &rendered.instances;
+                ground_truth = handover_core::rcv::ground_truth_detector::GroundTruthDetector::new(
+                    mask.width,
+                    mask.height,
+                    mask.ids.clone(),
+                    object_classes(&rendered.truth),
+                )?;
+                &ground_truth
+            }
+        };
+        let config = rcv_config(None, Some(&base_from_camera))?;
+        let rcv = Rcv { image_detector: detector, view_detector: detector, config };
+        let start = Instant::now();
+        let detections = rcv.detect(&rendered.frame, None)?.detections;
+        let rcv_ms = start.elapsed().as_secs_f64() * 1000.0;
+        let objects = scene_objects(&rendered.frame, &detections, &context);
+        let start = Instant::now();
+        let planned = plan(args.method, &objects, target.class.name(), &context, kinematics);
+        if result.attempts == 0 {
+            // The timings are the first perception's, before any attempt.
+            (result.rcv_ms, result.grasp_ms) = (rcv_ms, start.elapsed().as_secs_f64() * 1000.0);
+        }
+        if args.diagnose && result.diagnosis.is_none() {
+            result.diagnosis = diagnose(&scene, &target, &objects, planned.as_ref().ok());
+        }
+        Ok(planned)
+    };
+    let mut planned = match perceive_and_plan(&cell.render_now(), &mut result)? {
         Ok(p) => p,
         Err(e) => {
             result.failure = Some(format!("no grasp: {e:#}"));
@@ -526,46 +574,121 @@ fn one_trial(seed: u64, args: &GraspTrialsArgs, kinematics: &XArm7Kinematics) ->
     };
     result.grasps = planned.grasps.len();
     let (mut arm, mut gripper) = (cell.arm(), cell.gripper());
+    let mut tried: Vec<Isometry3<f64>> = Vec::new();
+    for attempt in 1..=args.attempts.max(1) {
+        if attempt >= 3 {
+            match perceive_and_plan(&cell.render_now(), &mut result)? {
+                Ok(p) => planned = p,
+                Err(e) => {
+                    result.failure = Some(format!("no grasp on attempt {attempt}: {e:#}"));
+                    return Ok(Some(result));
+                }
+            }
+        }
+        result.attempts = attempt;
+        match attempt_grasp(&cell, &mut arm, &mut gripper, &planned.grasps, &base_from_camera, &mut tried, &target, scene.table.height)? {
+            GraspAttempt::Held { score } => {
+                result.score = result.score.or(Some(score));
+                result.success = true;
+                result.failure = None;
+                return Ok(Some(result));
+            }
+            GraspAttempt::Executed { score, failure, retry } => {
+                result.score = result.score.or(Some(score));
+                result.failure = Some(if attempt > 1 { format!("{failure} (attempt {attempt})") } else { failure });
+                if !retry {
+                    return Ok(Some(result));
+                }
+            }
+            GraspAttempt::Unreachable => {
+                if result.score.is_none() {
+                    result.failure = Some("the arm could reach none of the grasps".into());
+                }
+                // Only a fresh detection after a failed grasp (the target may have moved) can change the plan.
+                if attempt == 1 || attempt >= 3 || args.attempts < 3 {
+                    return Ok(Some(result));
+                }
+            }
+        }
+    }
+    Ok(Some(result))
+}
+
+/// How one grasp attempt ended.
+enum GraspAttempt {
+    /// The target was lifted by a grasp of this score.
+    Held { score: f64 },
+    /// A grasp was executed and failed; `retry` when the cell is in a state to try again.
+    Executed { score: f64, failure: String, retry: bool },
+    /// No untried grasp could be reached.
+    Unreachable,
+}
+
+/// Grasps closer than this to one tried before count as the same grasp (metres, radians).
+const SAME_GRASP_M: f64 = 0.01;
+const SAME_GRASP_RAD: f64 = 0.2;
+
+/// Executes the best reachable grasp not tried yet: pre-grasp, grasp, close, lift;
+/// on a failure that left the target on the table, opens and backs off to the pre-grasp.
+#[allow(clippy::too_many_arguments)]
+fn attempt_grasp(
+    cell: &SimCell,
+    arm: &mut impl Arm,
+    gripper: &mut impl Gripper,
+    grasps: &[Grasp],
+    base_from_camera: &Isometry3<f64>,
+    tried: &mut Vec<Isometry3<f64>>,
+    target: &robot_io::sim::scene::SceneObject,
+    table_z: f64,
+) -> anyhow::Result<GraspAttempt> {
     let limits = MotionLimits { max_speed_m_s: 0.25, max_acceleration_m_s2: 0.5, max_angular_speed_rad_s: 1.5 };
+    let is_tried = |pose: &Isometry3<f64>| {
+        tried.iter().any(|t| (t.translation.vector - pose.translation.vector).norm() < SAME_GRASP_M && t.rotation.angle_to(&pose.rotation) < SAME_GRASP_RAD)
+    };
     // The best grasp the arm can move to; a refused path falls back to the next.
-    for g in &planned.grasps {
+    for g in grasps {
         let grasp_in_base = base_from_camera * g.tool_pose(&XARM_GRIPPER);
+        if is_tried(&grasp_in_base) {
+            continue;
+        }
         let pre_in_base = base_from_camera * g.pre_grasp_tool_pose(&XARM_GRIPPER, PRE_GRASP_M);
-        let opening = XARM_GRIPPER.stroke_m;
         if arm.move_to(&pre_in_base, &limits).is_err() {
             continue;
         }
         cell.settle();
-        gripper.close_to(opening)?;
+        gripper.close_to(XARM_GRIPPER.stroke_m)?;
         cell.settle();
         if arm.move_to(&grasp_in_base, &limits).is_err() {
             continue;
         }
         cell.settle();
-        result.score = Some(g.score);
+        tried.push(grasp_in_base);
         gripper.close_to(0.0)?;
         cell.settle();
         let lift = Isometry3::from_parts((grasp_in_base.translation.vector + Vector3::new(0.0, 0.0, LIFT_M)).into(), grasp_in_base.rotation);
         if let Err(e) = arm.move_to(&lift, &limits) {
-            result.failure = Some(format!("lift refused: {e}"));
-            return Ok(Some(result));
+            return Ok(GraspAttempt::Executed { score: g.score, failure: format!("lift refused: {e}"), retry: false });
         }
         cell.settle();
         let held = cell.held_object();
         let now = cell.scene_now();
         let lifted = held.and_then(|h| now.object(h.id)).map(|o| (o.class, ObjectShape::new(o).lowest_point_z()));
-        match lifted {
-            Some((class, lowest)) if class == target.class && lowest > scene.table.height + 0.5 * LIFT_M => result.success = true,
-            Some((class, _)) if class != target.class => result.failure = Some(format!("lifted a {} instead", class.name())),
-            _ => {
-                let verdict = cell.last_grasp().and_then(|(_, o)| o.failure.map(|f| f.to_string()));
-                result.failure = Some(verdict.unwrap_or_else(|| "nothing held".into()));
+        let failure = match lifted {
+            Some((class, lowest)) if class == target.class && lowest > table_z + 0.5 * LIFT_M => return Ok(GraspAttempt::Held { score: g.score }),
+            // Another object in the hand: putting it back is not part of the trial.
+            Some((class, _)) if class != target.class => {
+                return Ok(GraspAttempt::Executed { score: g.score, failure: format!("lifted a {} instead", class.name()), retry: false });
             }
-        }
-        return Ok(Some(result));
+            _ => cell.last_grasp().and_then(|(_, o)| o.failure.map(|f| f.to_string())).unwrap_or_else(|| "nothing held".into()),
+        };
+        // Let go and back off before the next attempt.
+        gripper.open()?;
+        cell.settle();
+        let retreat = arm.move_to(&pre_in_base, &limits).is_ok();
+        cell.settle();
+        return Ok(GraspAttempt::Executed { score: g.score, failure, retry: retreat });
     }
-    result.failure = Some("the arm could reach none of the grasps".into());
-    Ok(Some(result))
+    Ok(GraspAttempt::Unreachable)
 }
 
 /// Runs the trials.
@@ -574,11 +697,18 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
         bail!("--trials must be at least 1");
     }
     let kinematics = XArm7Kinematics::new();
+    let models = match args.detector {
+        TrialDetector::GroundTruth => None,
+        TrialDetector::Onnx => {
+            let (camera, view) = crate::robot::perception::model_paths();
+            Some(crate::robot::perception::load_models(&camera, &view)?)
+        }
+    };
     let mut trials = Vec::with_capacity(args.trials);
     let mut skipped_seeds = Vec::new();
     for i in 0..args.trials {
         let seed = args.seed + i as u64;
-        match one_trial(seed, args, &kinematics)? {
+        match one_trial(seed, args, &kinematics, models.as_ref())? {
             Some(t) => trials.push(t),
             None => skipped_seeds.push(seed),
         }
@@ -590,6 +720,9 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
     let mut report = TrialsReport {
         method: args.method,
         overall: Tally::default(),
+        first_attempt: Tally::default(),
+        attempts: args.attempts.max(1),
+        detector: args.detector,
         per_class: BTreeMap::new(),
         per_family: BTreeMap::new(),
         skipped_seeds,
@@ -601,6 +734,7 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
     };
     for t in &trials {
         report.overall.add(t.success);
+        report.first_attempt.add(t.success && t.attempts == 1);
         report.per_class.entry(t.class.clone()).or_default().add(t.success);
         report.per_family.entry(t.family.clone()).or_default().add(t.success);
         if let Some(f) = &t.failure {
@@ -624,11 +758,16 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
 pub fn run_grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<()> {
     let report = grasp_trials(args)?;
     println!(
-        "{:?}: {}/{} grasps held ({:.1}%); median RCV {:.1} ms per scene, planning {:.2} ms per target",
+        "{:?} with {:?} detectors: {}/{} targets held ({:.1}%) within {} attempt(s), {}/{} ({:.1}%) at the first; median RCV {:.1} ms per scene, planning {:.2} ms per target",
         report.method,
+        report.detector,
         report.overall.successes,
         report.overall.trials,
         100.0 * report.overall.rate(),
+        report.attempts,
+        report.first_attempt.successes,
+        report.first_attempt.trials,
+        100.0 * report.first_attempt.rate(),
         report.median_rcv_ms,
         report.median_grasp_ms
     );

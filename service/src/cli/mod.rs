@@ -1,6 +1,7 @@
 //! Command-line interface of the `handover` binary.
 
 pub mod bench;
+pub mod bench_detect;
 pub mod bench_service;
 pub mod dataset;
 pub mod demo;

@@ -21,7 +21,7 @@ use crate::app::App;
 use crate::domain::Role;
 use crate::http::WebApps;
 use crate::robot::hardware_station::HardwareSettings;
-use crate::robot::sim_station::{self, DEFAULT_PLATFORM_XY, SimSettings};
+use crate::robot::sim_station::{self, DEFAULT_PLATFORM_XY, SimDetector, SimSettings};
 use crate::robot::{RobotView, StopFlag};
 use crate::store::Store;
 use crate::store::preferences::PlatformLocation;
@@ -58,6 +58,10 @@ pub struct ServeArgs {
     /// Items on the simulated table, comma-separated class names.
     #[arg(long, env = "HANDOVER_SIM_ITEMS", value_delimiter = ',')]
     pub sim_items: Option<Vec<String>>,
+    /// The simulated cell's 2D detectors: `labels` (the simulator's own) or `models` (the
+    /// trained ONNX models, as on a real camera) [default: labels].
+    #[arg(long, env = "HANDOVER_SIM_DETECTOR")]
+    pub sim_detector: Option<String>,
     /// Folder holding `webapp/dist` and `mobile_client/dist` [default: the project folder].
     #[arg(long, env = "HANDOVER_WEB_DIR")]
     pub web_dir: Option<PathBuf>,
@@ -90,6 +94,7 @@ struct FileSettings {
     sim_seed: Option<u64>,
     sim_speed: Option<f64>,
     sim_items: Option<Vec<String>>,
+    sim_detector: Option<String>,
     web_dir: Option<PathBuf>,
     xarm_addr: Option<String>,
     camera: Option<String>,
@@ -140,6 +145,14 @@ impl ServeArgs {
                 seed: self.sim_seed.or(file.sim_seed).unwrap_or(defaults.seed),
                 speed: self.sim_speed.or(file.sim_speed).unwrap_or(defaults.speed),
                 items: self.sim_items.clone().or(file.sim_items).unwrap_or(defaults.items),
+                detector: match self.sim_detector.clone().or(file.sim_detector).as_deref() {
+                    None | Some("labels") => SimDetector::SimulatorLabels,
+                    Some("models") => {
+                        let (camera, view) = crate::robot::perception::model_paths();
+                        SimDetector::Models { camera, view }
+                    }
+                    Some(other) => bail!("unknown simulated detector {other:?}: expected labels or models"),
+                },
             },
             web_dir: self.web_dir.clone().or(file.web_dir).or_else(default_web_dir),
             hardware: None,
@@ -149,15 +162,15 @@ impl ServeArgs {
         match settings.arm.as_str() {
             "sim" | "xarm-loopback" => {}
             "xarm" => {
-                let model = |var: &str, default: &str| std::env::var_os(var).map_or_else(|| PathBuf::from(default), PathBuf::from);
+                let (camera_model, view_model) = crate::robot::perception::model_paths();
                 settings.hardware = Some(HardwareSettings {
                     xarm_addr: self.xarm_addr.clone().or(file.xarm_addr).context("--arm xarm needs --xarm-addr host:502")?,
                     camera: self.camera.clone().or(file.camera).context("--arm xarm needs --camera folder:DIR or tum:DIR")?,
                     camera_pose: self.camera_pose.clone().or(file.camera_pose).context("--arm xarm needs --camera-pose FILE (base_from_camera.json)")?,
                     table_z: self.table_height.or(file.table_height).unwrap_or(0.0),
                     platform_z: self.table_height.or(file.table_height).unwrap_or(0.0) + 0.05,
-                    camera_model: model("HANDOVER_CAMERA_MODEL", "models/camera.onnx"),
-                    view_model: model("HANDOVER_VIEW_MODEL", "models/pseudo_view.onnx"),
+                    camera_model,
+                    view_model,
                 });
             }
             other => bail!("unknown arm {other:?}: expected sim, xarm-loopback or xarm"),

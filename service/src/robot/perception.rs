@@ -1,11 +1,12 @@
 //! Frames to 3D boxes: RCV (thesis ch. 5) over a pair of 2D detectors.
 //!
-//! The simulated cell renders its scene and uses the simulator's own 2D labels
-//! as the detector (what the simulator provides in place of trained models;
-//! `handover eval detect` measures RCV with both). A real camera uses the
-//! ONNX detectors of `models/` (#4), loaded once.
+//! The simulated cell renders its scene and, by default, uses the simulator's
+//! own 2D labels as the detector, so that the rest of a task runs without
+//! detection errors; it can run the trained models instead (`serve
+//! --sim-detector models`; `handover eval detect` measures RCV with both). A real
+//! camera uses the ONNX detectors of `models/` (#4). Models are loaded once.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
@@ -34,26 +35,56 @@ pub trait Perception: Send {
     fn perceive(&mut self) -> anyhow::Result<Perceived>;
 }
 
-/// The simulated cell's camera with the simulator's labels as 2D detector.
+/// The simulated cell's camera, with the simulator's labels or the trained models as 2D detectors.
 pub struct SimPerception {
     cell: SimCell,
+    models: Option<CameraAndViewDetectors>,
     config: RcvConfig,
 }
 
 impl SimPerception {
-    /// Perception of `cell` with RCV's `config`.
+    /// Perception of `cell` with RCV's `config`, detecting with the simulator's labels.
     pub fn new(cell: SimCell, config: RcvConfig) -> SimPerception {
-        SimPerception { cell, config }
+        SimPerception { cell, models: None, config }
+    }
+
+    /// Perception of `cell` detecting with the trained models.
+    pub fn with_models(cell: SimCell, camera_model: &Path, view_model: &Path, config: RcvConfig) -> anyhow::Result<SimPerception> {
+        Ok(SimPerception { cell, models: Some(load_models(camera_model, view_model)?), config })
     }
 }
 
 impl Perception for SimPerception {
     fn perceive(&mut self) -> anyhow::Result<Perceived> {
         let rendered = self.cell.render_now();
+        if let Some(models) = &self.models {
+            return run_rcv(rendered.frame, models, models, &self.config);
+        }
         let mask = &rendered.instances;
         let detector = GroundTruthDetector::new(mask.width, mask.height, mask.ids.clone(), object_classes(&rendered.truth))?;
         run_rcv(rendered.frame, &detector, &detector, &self.config)
     }
+}
+
+/// The trained models' files: `HANDOVER_CAMERA_MODEL` and `HANDOVER_VIEW_MODEL`,
+/// else `models/camera.onnx` and `models/pseudo_view.onnx`. A relative path is taken
+/// from the current directory, else from the workspace root (a run from a checkout).
+pub fn model_paths() -> (PathBuf, PathBuf) {
+    let model = |var: &str, default: &str| -> PathBuf {
+        let path = std::env::var_os(var).map_or_else(|| PathBuf::from(default), PathBuf::from);
+        let in_workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&path);
+        if path.is_relative() && !path.exists() && in_workspace.exists() { in_workspace } else { path }
+    };
+    (model("HANDOVER_CAMERA_MODEL", "models/camera.onnx"), model("HANDOVER_VIEW_MODEL", "models/pseudo_view.onnx"))
+}
+
+/// The camera-image and pseudo-view models, as RCV runs them. RCV filters camera
+/// detections by its own `min_score` and picks one pseudo-view detection of the
+/// frustum's class per view, so the models' low threshold only adds candidates.
+pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<CameraAndViewDetectors> {
+    let onnx = OnnxDetectorConfig { score_threshold: 0.1, ..OnnxDetectorConfig::default() };
+    CameraAndViewDetectors::load(camera_model, view_model, &onnx)
+        .with_context(|| format!("loading the detectors {} and {}", camera_model.display(), view_model.display()))
 }
 
 /// A camera with the two ONNX detectors.
@@ -66,10 +97,7 @@ pub struct CameraPerception {
 impl CameraPerception {
     /// Loads the camera-image and pseudo-view models.
     pub fn new(camera: Box<dyn RgbdCamera>, camera_model: &Path, view_model: &Path, config: RcvConfig) -> anyhow::Result<CameraPerception> {
-        let onnx = OnnxDetectorConfig { score_threshold: 0.1, ..OnnxDetectorConfig::default() };
-        let detectors = CameraAndViewDetectors::load(camera_model, view_model, &onnx)
-            .with_context(|| format!("loading the detectors {} and {}", camera_model.display(), view_model.display()))?;
-        Ok(CameraPerception { camera, detectors, config })
+        Ok(CameraPerception { camera, detectors: load_models(camera_model, view_model)?, config })
     }
 }
 
@@ -85,4 +113,25 @@ fn run_rcv(frame: RgbdFrame, image_detector: &dyn Detector2d, view_detector: &dy
     let start = Instant::now();
     let detections = rcv.detect(&frame, None)?.detections;
     Ok(Perceived { frame, detections, rcv_ms: start.elapsed().as_secs_f64() * 1000.0 })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robot_io::sim::catalog::ObjectClass;
+    use robot_io::sim::scene_generator::{SceneRequest, generate};
+
+    #[test]
+    fn the_simulated_cell_can_detect_with_the_trained_models() {
+        let request = SceneRequest { classes: vec![ObjectClass::LargeCylinder], ..SceneRequest::new(4, 1) };
+        let cell = SimCell::new(generate(&request).expect("scene").scene, 4);
+        let (camera, view) = model_paths();
+        let mut perception = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models/ load (run scripts/setup.sh for ONNX Runtime)");
+        let perceived = perception.perceive().expect("perceives");
+        assert!(perceived.detections.iter().any(|d| d.class == "large_cylinder"), "{:?}", perceived.detections);
+
+        let missing = SimPerception::with_models(SimCell::new(generate(&request).expect("scene").scene, 4), Path::new("nowhere.onnx"), &view, RcvConfig::default());
+        let message = format!("{:#}", missing.err().expect("a missing model is an error"));
+        assert!(message.contains("nowhere.onnx"), "{message}");
+    }
 }

@@ -5,6 +5,7 @@
 //! direct handovers. The cell's clock runs with wall time, `speed` times
 //! faster, so motions take the time they would take on the real arm.
 
+use std::path::PathBuf;
 use std::sync::Arc;
 
 use anyhow::Context;
@@ -36,11 +37,28 @@ pub struct SimSettings {
     pub items: Vec<String>,
     /// Simulated seconds per wall-clock second.
     pub speed: f64,
+    /// The 2D detectors RCV runs on.
+    pub detector: SimDetector,
+}
+
+/// The 2D detectors behind the simulated cell's RCV.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub enum SimDetector {
+    /// The simulator's own 2D labels: the rest of the task is exercised without detection errors.
+    #[default]
+    SimulatorLabels,
+    /// Trained ONNX models (camera image, pseudo-views), as on a real camera (#4).
+    Models {
+        /// Camera-image model.
+        camera: PathBuf,
+        /// Pseudo-view model.
+        view: PathBuf,
+    },
 }
 
 impl Default for SimSettings {
     fn default() -> Self {
-        SimSettings { seed: 7, items: DEFAULT_ITEMS.iter().map(|s| s.to_string()).collect(), speed: 1.0 }
+        SimSettings { seed: 7, items: DEFAULT_ITEMS.iter().map(|s| s.to_string()).collect(), speed: 1.0, detector: SimDetector::default() }
     }
 }
 
@@ -136,7 +154,10 @@ pub fn build(settings: &SimSettings, platform_xy: [f64; 2], stop: Arc<StopFlag>,
     let station = RobotStation {
         arm: SharedArm::new(arm, stop),
         gripper,
-        perception: Box::new(SimPerception::new(cell.clone(), config)),
+        perception: Box::new(match &settings.detector {
+            SimDetector::SimulatorLabels => SimPerception::new(cell.clone(), config),
+            SimDetector::Models { camera, view } => SimPerception::with_models(cell.clone(), camera, view, config)?,
+        }),
         hand: Some(Box::new(SimHand::new(settings.seed))),
         geometry,
         clock: Box::new(move || clock.now()),
