@@ -23,7 +23,8 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 /// Which 2D detectors RCV runs on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
+#[serde(rename_all = "kebab-case")]
 pub enum DetectorChoice {
     /// The simulator's 2D labels (`instances.png` next to the frame): measures the geometry's ceiling.
     GroundTruth,

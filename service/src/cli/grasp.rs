@@ -278,23 +278,13 @@ pub struct GraspTrialsArgs {
     pub attempts: usize,
     /// RCV's 2D detectors: the simulator's labels (measures the planner on its
     /// own) or the shipped models (the whole pipeline).
-    #[arg(long, value_enum, default_value_t = TrialDetector::GroundTruth)]
-    pub detector: TrialDetector,
+    #[arg(long, value_enum, default_value_t = DetectorChoice::GroundTruth)]
+    pub detector: DetectorChoice,
     /// Explain each trial from the simulator's ground truth (never seen by the
     /// planner): the detected box's error against the true one, and the grasp
     /// rule's verdict on every planned grasp at its planned pose.
     #[arg(long)]
     pub diagnose: bool,
-}
-
-/// The 2D detectors of the grasp trials.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum TrialDetector {
-    /// The simulator's 2D labels.
-    GroundTruth,
-    /// The trained models of `models/`.
-    Onnx,
 }
 
 /// What `--diagnose` adds to a trial: ground truth against the plan.
@@ -481,7 +471,7 @@ pub struct TrialsReport {
     /// Attempts allowed per trial.
     pub attempts: usize,
     /// The 2D detectors.
-    pub detector: TrialDetector,
+    pub detector: DetectorChoice,
     /// Per target class.
     pub per_class: BTreeMap<String, Tally>,
     /// Per shape family (thesis Table 6.1).
@@ -536,7 +526,7 @@ fn one_trial(
     let perceive_and_plan = |rendered: &robot_io::sim::render::Rendered, result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
         let ground_truth;
         let detector: &dyn handover_core::detector2d::Detector2d = match (args.detector, models) {
-            (TrialDetector::Onnx, Some(models)) => models,
+            (DetectorChoice::Onnx, Some(models)) => models,
             _ => {
                 let mask = &rendered.instances;
                 ground_truth = handover_core::rcv::ground_truth_detector::GroundTruthDetector::new(
@@ -698,8 +688,8 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
     }
     let kinematics = XArm7Kinematics::new();
     let models = match args.detector {
-        TrialDetector::GroundTruth => None,
-        TrialDetector::Onnx => {
+        DetectorChoice::GroundTruth => None,
+        DetectorChoice::Onnx => {
             let (camera, view) = crate::robot::perception::model_paths();
             Some(crate::robot::perception::load_models(&camera, &view)?)
         }
