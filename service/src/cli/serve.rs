@@ -286,9 +286,13 @@ pub async fn run_server(settings: Settings, shutdown: impl std::future::Future<O
     };
     let router = crate::http::router(app.clone(), &web);
     println!(
-        "handover: listening http={http_local} grpc={grpc_local}; database {}; arm {}; web apps: {}",
+        "handover: listening http={http_local} grpc={grpc_local}; database {}; arm {}{}; web apps: {}",
         db_path.display(),
         settings.arm,
+        match (&settings.hardware, &settings.sim.detector) {
+            (None, SimDetector::Models { .. }) => " (detecting with the trained models)",
+            _ => "",
+        },
         match (&web.webapp, &web.phone) {
             (Some(_), Some(_)) => format!("http://{http_local}/app/ and http://{http_local}/phone/"),
             _ => "not built (run scripts/build_web.sh)".into(),
