@@ -55,7 +55,7 @@ pub fn refine_box_with_points(
     let (Some(g), Some(table)) = (gravity.try_normalize(1e-12), table) else { return *bbox };
     // Only points near the box: segmentation leftovers are not the object.
     let grown = OrientedBox3 { size: bbox.size.add_scalar(0.02), ..*bbox };
-    let near: Vec<Point3<f64>> = points.iter().copied().filter(|p| inside(&grown, p)).collect();
+    let near: Vec<Point3<f64>> = points.iter().copied().filter(|p| grown.contains(p)).collect();
     if near.len() < MIN_FIT_POINTS {
         return *bbox;
     }
@@ -66,12 +66,6 @@ pub fn refine_box_with_points(
         _ => None,
     };
     fitted.unwrap_or(*bbox)
-}
-
-/// Whether `p` lies in the box.
-fn inside(b: &OrientedBox3, p: &Point3<f64>) -> bool {
-    let local = b.rotation.inverse() * (p - b.center);
-    (0..3).all(|i| local[i].abs() <= b.size[i] / 2.0)
 }
 
 /// An upright frame for the box: columns u (the box axis most across

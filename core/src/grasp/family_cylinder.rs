@@ -98,13 +98,9 @@ mod tests {
             assert!((m.transpose() * m - Matrix3::identity()).abs().max() < 1e-12);
             assert!((m.determinant() - 1.0).abs() < 1e-12);
             assert!((g.width - 0.07).abs() < 1e-12);
-            if (g.translation.y.abs() - 0.11).abs() < 1e-12 {
-                // Caps: d = r = 3.5 cm, under the 4 - 0.6 = 3.4 cm the palm's clearance allows.
-                assert!((g.depth - 0.034).abs() < 1e-12);
-            } else {
-                // Sides: r + r/4 = 4.375 cm past the surface, capped at 3.4 cm.
-                assert!((g.depth - 0.034).abs() < 1e-12);
-            }
+            // Caps: d = r = 3.5 cm; sides: r + r/4 = 4.375 cm past the surface; both
+            // capped at the 4 - 0.6 = 3.4 cm the palm's clearance allows.
+            assert!((g.depth - 0.034).abs() < 1e-12);
             // Closing is always perpendicular to the axis.
             assert!(g.closing().y.abs() < 1e-12);
             if (g.translation.y.abs() - 0.11).abs() < 1e-12 {

@@ -56,6 +56,13 @@ impl TablePlane {
         (p - self.point).dot(&self.up)
     }
 
+    /// Height above the plane of the lowest point of the box with half extents
+    /// `half` at `pose` (negative when the box reaches below the plane).
+    pub fn lowest_height_of_box(&self, pose: &Isometry3<f64>, half: &Vector3<f64>) -> f64 {
+        let reach: f64 = (0..3).map(|i| half[i] * (pose.rotation * Vector3::ith(i, 1.0)).dot(&self.up).abs()).sum();
+        self.height(&Point3::from(pose.translation.vector)) - reach
+    }
+
     /// The plane perpendicular to gravity under the lowest corner of `boxes`
     /// (all objects resting on one table), or `None` without boxes.
     pub fn under_boxes<'a>(
@@ -321,12 +328,8 @@ impl CollisionWorld {
 
     fn first_hit(&self, scene_from_part: &Isometry3<f64>, half: &Vector3<f64>, palm: bool) -> Option<Obstacle> {
         let center = Point3::from(scene_from_part.translation.vector);
-        if let Some(table) = &self.table {
-            let reach: f64 =
-                (0..3).map(|i| half[i] * (scene_from_part.rotation * Vector3::ith(i, 1.0)).dot(&table.up).abs()).sum();
-            if table.height(&center) - reach < 0.0 {
-                return Some(Obstacle::Table);
-            }
+        if self.table.as_ref().is_some_and(|table| table.lowest_height_of_box(scene_from_part, half) < 0.0) {
+            return Some(Obstacle::Table);
         }
         let radius = half.norm();
         let part = Cuboid::new(half.cast::<f32>());

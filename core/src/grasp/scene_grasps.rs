@@ -501,17 +501,7 @@ pub fn fit_depth_to_table(grasp: &Grasp, table: &TablePlane, collision: &Collisi
     let [neg, pos] = gripper.finger_boxes_in_tool(collision.opening_for(grasp.width));
     let lowest = [neg, pos, gripper.palm_box_in_tool()]
         .iter()
-        .flat_map(|(pose, half)| {
-            (0..8).map(move |i| {
-                let corner = Point3::new(
-                    if i & 1 == 0 { -half.x } else { half.x },
-                    if i & 2 == 0 { -half.y } else { half.y },
-                    if i & 4 == 0 { -half.z } else { half.z },
-                );
-                tool * (pose * corner)
-            })
-        })
-        .map(|p| table.height(&p))
+        .map(|(pose, half)| table.lowest_height_of_box(&(tool * pose), half))
         .fold(f64::INFINITY, f64::min);
     let deficit = TABLE_CLEARANCE_M - lowest;
     if deficit <= 0.0 {

@@ -240,9 +240,6 @@ enum Motion {
     Joint(JointMotion),
 }
 
-/// The pose a fraction `s` of the way from `start` to `end`: the position on
-/// the straight line, the orientation turned by `s * turn` (a rotation vector
-/// in the start's tool frame).
 /// Solves a straight TCP move from `start_pose` (at `start_joints`) to `target` sample by sample
 /// ([`PATH_SAMPLE_STEP_M`], [`PATH_SAMPLE_STEP_RAD`]), each sample seeded from the one before,
 /// as the simulated arm does before it moves. Returns the joint positions of every sample, the
@@ -287,28 +284,28 @@ pub fn straight_path_joints(
     Ok(samples)
 }
 
+/// Why the IK of a path sample failed, naming a joint held at its limit.
 fn path_failure(kinematics: &XArm7Kinematics, attempt: &IkAttempt, s: f64) -> ArmError {
-        let limits = kinematics.joint_limits();
-        let pinned = (0..JOINT_COUNT).find(|&i| {
-            let q = attempt.joints[i];
-            (q - limits.min_rad[i]).abs() < 1e-9 || (q - limits.max_rad[i]).abs() < 1e-9
-        });
-        let reason = match pinned {
-            Some(i) => format!(
-                "joint J{} is held at its limit {:.3} rad",
-                i + 1,
-                attempt.joints[i]
-            ),
-            None => "no joint configuration near the previous sample reaches it".to_string(),
-        };
-        ArmError::Unreachable(format!(
-            "the straight path fails {:.0}% of the way: {reason} (remaining error {:.4} m, {:.4} rad)",
-            100.0 * s,
-            attempt.position_error_m,
-            attempt.orientation_error_rad
-        ))
-    }
+    let limits = kinematics.joint_limits();
+    let pinned = (0..JOINT_COUNT).find(|&i| {
+        let q = attempt.joints[i];
+        (q - limits.min_rad[i]).abs() < 1e-9 || (q - limits.max_rad[i]).abs() < 1e-9
+    });
+    let reason = match pinned {
+        Some(i) => format!("joint J{} is held at its limit {:.3} rad", i + 1, attempt.joints[i]),
+        None => "no joint configuration near the previous sample reaches it".to_string(),
+    };
+    ArmError::Unreachable(format!(
+        "the straight path fails {:.0}% of the way: {reason} (remaining error {:.4} m, {:.4} rad)",
+        100.0 * s,
+        attempt.position_error_m,
+        attempt.orientation_error_rad
+    ))
+}
 
+/// The pose a fraction `s` of the way from `start` to `end`: the position on
+/// the straight line, the orientation turned by `s * turn` (a rotation vector
+/// in the start's tool frame).
 fn interpolate(
     start: &Isometry3<f64>,
     end: &Isometry3<f64>,
@@ -601,8 +598,6 @@ impl SimArm {
             samples,
         }))
     }
-
-    /// Why the IK of a path sample failed, naming a joint held at its limit.
 
     /// Plans a joint move from the arm's joints now.
     fn plan_joints(

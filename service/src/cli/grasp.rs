@@ -15,6 +15,7 @@ use handover_core::grasp::box_refinement::refine_box_with_points;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
+use crate::robot::perception::{Perception, SimPerception};
 use handover_core::{BoxRecord, CameraIntrinsics, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use robot_io::arm::{Arm, Gripper, MotionLimits};
@@ -23,7 +24,6 @@ use robot_io::sim::cell::SimCell;
 use robot_io::sim::collision::ObjectShape;
 use robot_io::sim::kinematics::XArm7Kinematics;
 use robot_io::sim::scene::isometry_rows;
-use robot_io::sim::scene_folder::object_classes;
 use robot_io::sim::scene_generator::{SceneRequest, TARGET_ID, generate};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -523,39 +523,22 @@ fn one_trial(
     let base_from_camera = scene.camera.base_from_camera;
     let context = scene_context(&base_from_camera, scene.table.height);
     // Detects and plans on a frame of the cell as it is now.
-    let perceive_and_plan = |rendered: &robot_io::sim::render::Rendered, result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
-        let ground_truth;
-        let detector: &dyn handover_core::detector2d::Detector2d = match (args.detector, models) {
-            (DetectorChoice::Onnx, Some(models)) => models,
-            _ => {
-                let mask = &rendered.instances;
-                ground_truth = handover_core::rcv::ground_truth_detector::GroundTruthDetector::new(
-                    mask.width,
-                    mask.height,
-                    mask.ids.clone(),
-                    object_classes(&rendered.truth),
-                )?;
-                &ground_truth
-            }
-        };
-        let config = rcv_config(None, Some(&base_from_camera))?;
-        let rcv = Rcv { image_detector: detector, view_detector: detector, config };
-        let start = Instant::now();
-        let detections = rcv.detect(&rendered.frame, None)?.detections;
-        let rcv_ms = start.elapsed().as_secs_f64() * 1000.0;
-        let objects = scene_objects(&rendered.frame, &detections, &context);
+    let mut perception = SimPerception::with_detectors(cell.clone(), models.cloned(), rcv_config(None, Some(&base_from_camera))?);
+    let mut perceive_and_plan = |result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
+        let perceived = perception.perceive()?;
+        let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         let start = Instant::now();
         let planned = plan(args.method, &objects, target.class.name(), &context, kinematics);
         if result.attempts == 0 {
             // The timings are the first perception's, before any attempt.
-            (result.rcv_ms, result.grasp_ms) = (rcv_ms, start.elapsed().as_secs_f64() * 1000.0);
+            (result.rcv_ms, result.grasp_ms) = (perceived.rcv_ms, start.elapsed().as_secs_f64() * 1000.0);
         }
         if args.diagnose && result.diagnosis.is_none() {
             result.diagnosis = diagnose(&scene, &target, &objects, planned.as_ref().ok());
         }
         Ok(planned)
     };
-    let mut planned = match perceive_and_plan(&cell.render_now(), &mut result)? {
+    let mut planned = match perceive_and_plan(&mut result)? {
         Ok(p) => p,
         Err(e) => {
             result.failure = Some(format!("no grasp: {e:#}"));
@@ -567,7 +550,7 @@ fn one_trial(
     let mut tried: Vec<Isometry3<f64>> = Vec::new();
     for attempt in 1..=args.attempts.max(1) {
         if attempt >= 3 {
-            match perceive_and_plan(&cell.render_now(), &mut result)? {
+            match perceive_and_plan(&mut result)? {
                 Ok(p) => planned = p,
                 Err(e) => {
                     result.failure = Some(format!("no grasp on attempt {attempt}: {e:#}"));

@@ -45,12 +45,18 @@ pub struct SimPerception {
 impl SimPerception {
     /// Perception of `cell` with RCV's `config`, detecting with the simulator's labels.
     pub fn new(cell: SimCell, config: RcvConfig) -> SimPerception {
-        SimPerception { cell, models: None, config }
+        SimPerception::with_detectors(cell, None, config)
     }
 
     /// Perception of `cell` detecting with the trained models.
     pub fn with_models(cell: SimCell, camera_model: &Path, view_model: &Path, config: RcvConfig) -> anyhow::Result<SimPerception> {
-        Ok(SimPerception { cell, models: Some(load_models(camera_model, view_model)?), config })
+        Ok(SimPerception::with_detectors(cell, Some(load_models(camera_model, view_model)?), config))
+    }
+
+    /// Perception of `cell` detecting with `models` when given (loaded by [`load_models`]),
+    /// else with the simulator's labels.
+    pub fn with_detectors(cell: SimCell, models: Option<CameraAndViewDetectors>, config: RcvConfig) -> SimPerception {
+        SimPerception { cell, models, config }
     }
 }
 

@@ -326,6 +326,7 @@ impl Worker {
         };
         self.update_view(perceived, Some(&planned.grasps));
         let slow = MotionLimits { max_speed_m_s: APPROACH_SPEED_M_S.min(limits.max_speed_m_s), ..*limits };
+        let platform = (task.mode == HandoverMode::Platform).then(|| self.platform_xy(task));
         let mut tried = 0;
         for grasp in &planned.grasps {
             if tried == GRASPS_PER_DETECTION {
@@ -336,7 +337,7 @@ impl Worker {
             if self.kinematics.inverse(&pre_in_base, &robot_io::sim::arm::HOME_JOINTS).is_err() {
                 continue;
             }
-            if task.mode == HandoverMode::Platform && !self.can_carry_to_platform(task, &raised(&grasp_in_base, LIFT_M)) {
+            if platform.is_some_and(|xy| !self.can_carry_to_platform(xy, &raised(&grasp_in_base, LIFT_M))) {
                 continue;
             }
             // The approach from where the arm is now, or from the rest position if only that works.
@@ -442,7 +443,7 @@ impl Worker {
         let platform = self.platform_xy(task);
         let tcp = self.station.arm.tool_pose().map_err(|e| Ending::Failed(format!("The arm stopped answering: {e}.")))?;
         let picked = self.picked_from.unwrap_or(tcp);
-        let over = self.over_platform(task, &tcp);
+        let over = over_platform(platform, &tcp);
         for waypoint in self.carry_route(&tcp, &over) {
             self.move_to(&waypoint, limits, "carrying the item to the platform")?;
         }
@@ -475,12 +476,12 @@ impl Worker {
         true
     }
 
-    /// Whether a grasp lifted to `lift` can be carried to the task's platform (directly or by one
-    /// of [`Worker::carry_route`]'s detours): checked before the grasp is tried, since a grasp
-    /// whose hold the wrist cannot carry over is no grasp for this delivery.
-    fn can_carry_to_platform(&self, task: &Task, lift: &Isometry3<f64>) -> bool {
+    /// Whether a grasp lifted to `lift` can be carried to the platform at `platform` (x, y; directly
+    /// or by one of [`Worker::carry_route`]'s detours): checked before the grasp is tried, since a
+    /// grasp whose hold the wrist cannot carry over is no grasp for this delivery.
+    fn can_carry_to_platform(&self, platform: [f64; 2], lift: &Isometry3<f64>) -> bool {
         let Ok(joints) = self.kinematics.inverse(lift, &robot_io::sim::arm::HOME_JOINTS) else { return false };
-        let over = self.over_platform(task, lift);
+        let over = over_platform(platform, lift);
         self.carry_legs(lift, &over).iter().any(|legs| self.follows(lift, &joints, legs))
     }
 
@@ -513,13 +514,6 @@ impl Worker {
     fn carry_route(&self, from: &Isometry3<f64>, to: &Isometry3<f64>) -> Vec<Isometry3<f64>> {
         let Ok(joints) = self.station.arm.joint_positions() else { return vec![*to] };
         self.carry_legs(from, to).into_iter().find(|legs| self.follows(from, &joints, legs)).unwrap_or_else(|| vec![*to])
-    }
-
-    /// Where the carry to the platform ends: above the task's platform at `held`'s height, with
-    /// its rotation.
-    fn over_platform(&self, task: &Task, held: &Isometry3<f64>) -> Isometry3<f64> {
-        let platform = self.platform_xy(task);
-        Isometry3::from_parts(Translation3::new(platform[0], platform[1], held.translation.z), held.rotation)
     }
 
     fn platform_xy(&self, task: &Task) -> [f64; 2] {
@@ -825,6 +819,12 @@ fn box_in_base(b: &OrientedBox3, base_from_camera: &Isometry3<f64>) -> OrientedB
 /// `pose` moved up by `dz` metres (base z).
 pub fn raised(pose: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.0, dz)), pose.rotation)
+}
+
+/// Where the carry to the platform at `platform` (x, y) ends: above it at `held`'s height, with
+/// its rotation.
+fn over_platform(platform: [f64; 2], held: &Isometry3<f64>) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(platform[0], platform[1], held.translation.z), held.rotation)
 }
 
 /// "blue cup" or "cup".
