@@ -5,8 +5,18 @@
 //!   object's visible 2D box from the ground truth. Pseudo-view images are the
 //!   very views RCV renders while it runs (with the ground-truth detector) on the
 //!   scene: a detector wrapped around RCV's view detector records every pair it
-//!   is shown. Each view is labelled by projecting the objects' ground-truth 3D
-//!   boxes orthographically into it (Fig. 5.5).
+//!   is shown. Each view is labelled by projecting each object orthographically
+//!   into it (Fig. 5.5): the 2D box of its whole shape's projection.
+//!
+//! **(decision)** Fig. 5.5 projects the ground-truth 3D box. For an object that
+//! is round about its vertical axis (a fruit, a bottle, a cup) the box's yaw is
+//! arbitrary, so its projected corners reach up to 1.4 times beyond the
+//! silhouette, by an amount no image shows; a detector trained on such labels
+//! learns boxes that are too large, and RCV's carved box with them. The labels
+//! are therefore the projection of the object's mesh (all its vertices, seen or
+//! not, so occlusion does not shrink them), which is the same as the projected
+//! box for boxes seen square-on and the tight silhouette for round objects: what
+//! a person labelling the view would draw.
 //! - `dataset pseudo-views`: recorded frames of a real deployment plus YOLO 2D
 //!   boxes on their camera images: the pseudo-views RCV visits, written to be
 //!   labelled (pre-labelled when a first pseudo-view model is given).
@@ -28,7 +38,7 @@ use handover_core::detector2d::{Detection2d, Detector2d, DetectorError, Detector
 use handover_core::onnx_detector::{OnnxDetector, OnnxDetectorConfig};
 use handover_core::rcv::ground_truth_detector::GroundTruthDetector;
 use handover_core::rcv::recursion::Rcv;
-use handover_core::{BoundingBox2d, OrientedBox3, RgbdFrame};
+use handover_core::{BoundingBox2d, RgbdFrame};
 use image::RgbImage;
 use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -213,11 +223,11 @@ impl ViewPairProjection {
         if view == 0 { (q[0] + self.offsets[0], q[1] + self.offsets[1]) } else { (q[2] + self.offsets[2], q[1] + self.offsets[3]) }
     }
 
-    /// The 2D box of a 3D box's corners in one view.
-    fn project_box(&self, view: usize, b: &OrientedBox3) -> BoundingBox2d {
+    /// The 2D box of a set of camera-frame points (an object's mesh vertices) in one view.
+    fn project_points(&self, view: usize, points: &[Point3<f64>]) -> BoundingBox2d {
         let mut out = BoundingBox2d { x_min: f64::INFINITY, y_min: f64::INFINITY, x_max: f64::NEG_INFINITY, y_max: f64::NEG_INFINITY };
-        for c in b.corners() {
-            let (x, y) = self.pixel_of(view, &c);
+        for c in points {
+            let (x, y) = self.pixel_of(view, c);
             out.x_min = out.x_min.min(x);
             out.y_min = out.y_min.min(y);
             out.x_max = out.x_max.max(x);
@@ -494,12 +504,15 @@ pub fn sim_dataset(args: &SimDatasetArgs) -> anyhow::Result<()> {
         let config = rcv_config(None, Some(&generated.scene.camera.base_from_camera))?;
         let rcv = Rcv { image_detector: &truth_detector, view_detector: &capture, config };
         rcv.detect(&rendered.frame, None)?;
-        let boxes: BTreeMap<u16, (usize, OrientedBox3)> = rendered
-            .truth
+        let camera_from_base = generated.scene.camera.base_from_camera.inverse();
+        let shapes: BTreeMap<u16, (usize, Vec<Point3<f64>>)> = generated
+            .scene
             .objects
             .iter()
-            .filter(|o| o.class != HAND_CLASS)
-            .filter_map(|o| Some((o.id, (index_of(&o.class)?, o.box_in_camera.to_box().ok()?))))
+            .filter_map(|o| {
+                let class = index_of(o.class.name())?;
+                Some((o.id, (class, o.mesh_in_base().transformed(&camera_from_base).positions)))
+            })
             .collect();
         for (k, pair) in capture.take().iter().enumerate() {
             pairs_total += 1;
@@ -520,8 +533,10 @@ pub fn sim_dataset(args: &SimDatasetArgs) -> anyhow::Result<()> {
                 let labels: Vec<Label> = pixels
                     .iter()
                     .filter(|(_, count)| **count >= args.min_view_pixels)
-                    .filter_map(|(id, count)| boxes.get(id).map(|b| (b, *count)))
-                    .map(|((class, b), count)| (Label { class: *class, bbox: clip(&projection.project_box(view, b), size, size) }, count))
+                    .filter_map(|(id, count)| shapes.get(id).map(|shape| (shape, *count)))
+                    .map(|((class, points), count)| {
+                        (Label { class: *class, bbox: clip(&projection.project_points(view, points), size, size) }, count)
+                    })
                     .filter(|(l, count)| {
                         l.bbox.width() >= 2.0 && l.bbox.height() >= 2.0 && *count as f64 >= args.min_view_fill * l.bbox.area()
                     })
@@ -788,7 +803,7 @@ pub fn eval_2d(args: &Eval2dArgs) -> anyhow::Result<()> {
 mod tests {
     use super::*;
     use handover_core::rcv::pseudo_view::{PseudoViewConfig, ViewPoint, render_pseudo_views};
-    use handover_core::{CameraIntrinsics, DepthImage};
+    use handover_core::{CameraIntrinsics, DepthImage, OrientedBox3};
     use nalgebra::{Isometry3, Rotation3, Translation3, UnitQuaternion};
 
     /// A frame of points on a box's surface, and its pseudo-views rendered in a known frame.
@@ -841,6 +856,32 @@ mod tests {
                 assert!((truth.0 - got.0).abs() < 1.0 && (truth.1 - got.1).abs() < 1.0, "view {view}: {truth:?} vs {got:?}");
             }
         }
+    }
+
+    #[test]
+    fn a_round_objects_view_label_is_its_silhouette_whatever_the_boxs_yaw() {
+        // The ground-truth box of a fruit can have any yaw about the fruit's axis;
+        // the label must not change with it (the image does not), and must be the
+        // fruit's width, not the width of its box's projected corners.
+        let (frame, captured, _, _) = known_views();
+        let fit = fit_view_pair(&captured, &frame).expect("fits");
+        let size = Vector3::new(0.08, 0.08, 0.075);
+        let label_at = |yaw: f64| {
+            let tilt = UnitQuaternion::from_euler_angles(-1.2, 0.0, 0.0);
+            let pose = Isometry3::from_parts(Translation3::new(0.0, 0.0, 0.7), tilt * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw));
+            let points = ObjectClass::Apple.mesh(&size, [200, 30, 40]).transformed(&pose).positions;
+            let corners = OrientedBox3 { center: Point3::new(0.0, 0.0, 0.7), size, rotation: pose.rotation.to_rotation_matrix() }.corners();
+            (fit.project_points(0, &points), fit.project_points(0, &corners))
+        };
+        let (square, square_corners) = label_at(0.0);
+        let (diagonal, diagonal_corners) = label_at(std::f64::consts::FRAC_PI_4);
+        for (a, b) in [(square.x_min, diagonal.x_min), (square.x_max, diagonal.x_max), (square.y_min, diagonal.y_min), (square.y_max, diagonal.y_max)] {
+            assert!((a - b).abs() < 1.0, "the label moved with the yaw: {square:?} vs {diagonal:?}");
+        }
+        // The corners' projection grows with the yaw; the silhouette stays inside it.
+        let grown = diagonal_corners.area() / square_corners.area();
+        assert!(grown > 1.1, "corner boxes {square_corners:?} and {diagonal_corners:?}");
+        assert!(diagonal.area() < 0.85 * diagonal_corners.area(), "{diagonal:?} vs {diagonal_corners:?}");
     }
 
     #[test]
