@@ -65,6 +65,22 @@ pub fn estimate_normals_towards(
     k: usize,
     viewpoint: &Point3<f64>,
 ) -> Vec<Vector3<f64>> {
+    estimate_sampled_normals_towards(points, k, viewpoint, usize::MAX)
+}
+
+/// Like [`estimate_normals_towards`], but estimates the normals of at most
+/// `max_normals` points, every `ceil(n / max_normals)`-th finite point in input
+/// order; the others get the zero vector. Neighbours are still searched among
+/// all points, so each estimated normal is the same as with every point
+/// estimated. The cost falls in proportion; the projection axes clustered from
+/// fewer normals (thesis 5.2.4) are a little less accurate (see
+/// [`super::projection_axes::AxisParams::max_normals`]).
+pub fn estimate_sampled_normals_towards(
+    points: &[Point3<f64>],
+    k: usize,
+    viewpoint: &Point3<f64>,
+    max_normals: usize,
+) -> Vec<Vector3<f64>> {
     let mut normals = vec![Vector3::zeros(); points.len()];
     if k < MIN_NEIGHBOURS {
         return normals;
@@ -105,7 +121,11 @@ pub fn estimate_normals_towards(
     let mut neighbourhood: Vec<Vector3<f64>> = Vec::with_capacity(qty.get());
     // Queries in Morton (Z-curve) order: successive queries visit the same
     // parts of the tree, which is kinder to the cache than scan order.
+    let stride = finite.len().div_ceil(max_normals.max(1));
     for i in morton_order(&finite, &lo) {
+        if i % stride != 0 {
+            continue;
+        }
         let found = tree.nearest_n::<SquaredEuclidean>(&tree_points[i], qty);
         neighbourhood.clear();
         neighbourhood.extend(found.iter().filter_map(|nn| {
@@ -408,6 +428,27 @@ mod tests {
         // point: a small bias that grows with the neighbourhood's size.
         assert!(mean < 1.0, "mean radial error {mean} deg");
         assert!(worst < 5.0, "worst radial error {worst} deg");
+    }
+
+    #[test]
+    fn sampled_normals_are_the_full_estimate_at_every_strideth_point() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let centre = Point3::new(0.0, 0.0, 0.6);
+        let points: Vec<Point3<f64>> = (0..2500)
+            .map(|_| centre + Vector3::new(gaussian(&mut rng), gaussian(&mut rng), gaussian(&mut rng)).normalize() * 0.04)
+            .collect();
+        let all = estimate_normals_towards(&points, 16, &centre);
+        let sampled = estimate_sampled_normals_towards(&points, 16, &centre, 1000);
+        // 2,500 points, at most 1,000 normals: every third point (834 of them).
+        let estimated: Vec<usize> = (0..points.len()).filter(|&i| sampled[i] != Vector3::zeros()).collect();
+        assert_eq!(estimated, (0..points.len()).step_by(3).collect::<Vec<_>>());
+        for (i, (s, a)) in sampled.iter().zip(&all).enumerate() {
+            if i % 3 == 0 {
+                assert!((s - a).norm() < 1e-12, "point {i}: {s:?} vs {a:?}");
+            }
+        }
+        // A limit above the cloud's size estimates every point.
+        assert_eq!(estimate_sampled_normals_towards(&points, 16, &centre, 5000), all);
     }
 
     #[test]

@@ -85,6 +85,15 @@ pub struct AxisParams {
     /// Neighbours per normal when [`projection_axes`] estimates the normals
     /// itself (an empty `normals` slice).
     pub normal_neighbours: usize,
+    /// Most points whose normals RCV estimates for the clustering (evenly
+    /// spread over the cloud; see
+    /// [`super::normals::estimate_sampled_normals_towards`]): a knob that trades
+    /// accuracy for time. **(decision)** 2,500, as many as RCV's capped cloud
+    /// holds, so by default every point gets its normal. Measured with the
+    /// simulator's labels on 100 scenes (seeds 500-599): 1,000 normals take
+    /// 30% less time but lower mAP at 3D IoU 0.25 from 0.962 to 0.948 and at
+    /// 0.5 from 0.654 to 0.640.
+    pub max_normals: usize,
     /// Fewest finite points (for `Pca`) or usable normals (for
     /// `NormalClusters`) a method needs before it falls back.
     pub min_points: usize,
@@ -103,6 +112,7 @@ impl Default for AxisParams {
             kmeans_iterations: 30,
             seed: 0,
             normal_neighbours: 30,
+            max_normals: 2500,
             min_points: 10,
             min_axis_separation_deg: 30.0,
             min_cluster_weight: 0.02,

@@ -12,7 +12,7 @@
 
 use super::cross_view::{cross_view_box, range_overlap, vertical_range_of};
 use super::frustum::frustum_points;
-use super::normals::estimate_normals_towards;
+use super::normals::estimate_sampled_normals_towards;
 use super::projection_axes::{AxisMethod, AxisParams, axis_change_deg, projection_axes};
 use super::pseudo_view::{PseudoView, PseudoViewConfig, ViewPoint, render_pseudo_views};
 use crate::detector2d::{Detection2d, Detector2d, DetectorError, DetectorImage};
@@ -306,7 +306,7 @@ impl Rcv<'_> {
             let start = Instant::now();
             let normals_in_camera = track.normals.get_or_insert_with(|| {
                 let positions: Vec<Point3<f64>> = track.points.iter().map(|p| p.position).collect();
-                estimate_normals_towards(&positions, config.axes.normal_neighbours, &camera_centre)
+                estimate_sampled_normals_towards(&positions, config.axes.normal_neighbours, &camera_centre, config.axes.max_normals)
             });
             let frame_from_camera = track.camera_from_frame.inverse();
             let local: Vec<Point3<f64>> = track.points.iter().map(|p| frame_from_camera * p.position).collect();

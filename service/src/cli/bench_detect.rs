@@ -17,6 +17,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
+use handover_core::detector2d::Detector2d;
 use handover_core::rcv::recursion::{Rcv, StageTimings};
 use robot_io::sim::render::{RenderOptions, render};
 use robot_io::sim::scene_folder::write_scene_folder;
@@ -42,6 +43,11 @@ pub struct BenchDetectArgs {
     /// The 2D detectors.
     #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
+    /// ONNX Runtime threads per model, one run of both cases for each (comma-separated,
+    /// so the counts are compared in one run on the same machine state); by default
+    /// `HANDOVER_DETECTOR_THREADS`, else 1. Ignored by the ground-truth detector.
+    #[arg(long, value_delimiter = ',')]
+    pub threads: Vec<usize>,
     /// Write the results as JSON here too.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -69,6 +75,8 @@ impl Spread {
 pub struct CaseResult {
     /// "one target" or "full scene".
     pub case: String,
+    /// ONNX Runtime threads per model (1 for the ground-truth detector, which has none).
+    pub threads: usize,
     /// Runs timed.
     pub runs: usize,
     /// Runs that gave at least one box of the requested class (one target) or any box.
@@ -99,53 +107,73 @@ pub struct BenchDetectReport {
 /// Runs the benchmark and prints a table.
 pub fn run(args: &BenchDetectArgs) -> anyhow::Result<()> {
     anyhow::ensure!(args.scenes > 0, "--scenes must be at least 1");
+    let thread_counts = match (args.detector, args.threads.is_empty()) {
+        (DetectorChoice::GroundTruth, _) => vec![1],
+        (DetectorChoice::Onnx, true) => vec![crate::robot::perception::detector_threads()?],
+        (DetectorChoice::Onnx, false) => args.threads.clone(),
+    };
+    anyhow::ensure!(thread_counts.iter().all(|n| (1..=64).contains(n)), "--threads: each count must be from 1 to 64");
     let dir = tempfile::tempdir().context("a temporary folder for the scenes")?;
     let mut detector_name = String::new();
     let mut cases = Vec::new();
-    for (case, full) in [("one target", false), ("full scene", true)] {
-        let (mut totals, mut camera, mut view, mut geometry) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        let mut with_box = 0;
-        for i in 0..args.scenes {
-            let seed = args.seed + i as u64 + if full { 1_000 } else { 0 };
-            let objects = if full { 8 } else { 1 + (i % 8) };
-            let generated = generate(&SceneRequest::new(seed, objects)).with_context(|| format!("scene {seed}"))?;
-            let rendered = render(&generated.scene, &RenderOptions { seed, ..RenderOptions::default() });
-            let folder = dir.path().join(format!("scene_{seed}"));
-            write_scene_folder(&folder, &generated.scene, &rendered)?;
-            let target = (!full).then(|| rendered.truth.objects[0].class.clone());
-            let loaded = load_frame(&folder, args.detector)?;
-            detector_name = loaded.detector.name();
-            let config = rcv_config(None, loaded.base_from_camera.as_ref())?;
-            let rcv = Rcv { image_detector: loaded.detector.as_ref(), view_detector: loaded.detector.as_ref(), config };
-            if i == 0 {
-                rcv.detect(&loaded.frame, target.as_deref())?; // loads the models, warms the caches
+    for &threads in &thread_counts {
+        let models = match args.detector {
+            DetectorChoice::GroundTruth => None,
+            DetectorChoice::Onnx => {
+                let (camera, view) = crate::robot::perception::model_paths();
+                Some(crate::robot::perception::load_models_with_threads(&camera, &view, threads)?)
             }
-            let start = Instant::now();
-            let output = rcv.detect(&loaded.frame, target.as_deref())?;
-            let total_ms = start.elapsed().as_secs_f64() * 1000.0;
-            with_box += usize::from(!output.detections.is_empty());
-            let StageTimings { image_detector_ms, view_detector_ms, .. } = output.timings;
-            totals.push(total_ms);
-            camera.push(image_detector_ms);
-            view.push(view_detector_ms);
-            geometry.push((total_ms - image_detector_ms - view_detector_ms).max(0.0));
-            if (i + 1) % 10 == 0 {
-                eprintln!("bench detect: {case}, {}/{} scenes", i + 1, args.scenes);
+        };
+        for (case, full) in [("one target", false), ("full scene", true)] {
+            let (mut totals, mut camera, mut view, mut geometry) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+            let mut with_box = 0;
+            for i in 0..args.scenes {
+                let seed = args.seed + i as u64 + if full { 1_000 } else { 0 };
+                let objects = if full { 8 } else { 1 + (i % 8) };
+                let folder = dir.path().join(format!("scene_{seed}"));
+                let generated = generate(&SceneRequest::new(seed, objects)).with_context(|| format!("scene {seed}"))?;
+                let rendered = render(&generated.scene, &RenderOptions { seed, ..RenderOptions::default() });
+                write_scene_folder(&folder, &generated.scene, &rendered)?;
+                let target = (!full).then(|| rendered.truth.objects[0].class.clone());
+                let loaded = load_frame(&folder, DetectorChoice::GroundTruth)?;
+                let detector: &dyn Detector2d = match &models {
+                    Some(m) => m,
+                    None => loaded.detector.as_ref(),
+                };
+                detector_name = detector.name();
+                let config = rcv_config(None, loaded.base_from_camera.as_ref())?;
+                let rcv = Rcv { image_detector: detector, view_detector: detector, config };
+                if i == 0 {
+                    rcv.detect(&loaded.frame, target.as_deref())?; // loads the models, warms the caches
+                }
+                let start = Instant::now();
+                let output = rcv.detect(&loaded.frame, target.as_deref())?;
+                let total_ms = start.elapsed().as_secs_f64() * 1000.0;
+                with_box += usize::from(!output.detections.is_empty());
+                let StageTimings { image_detector_ms, view_detector_ms, .. } = output.timings;
+                totals.push(total_ms);
+                camera.push(image_detector_ms);
+                view.push(view_detector_ms);
+                geometry.push((total_ms - image_detector_ms - view_detector_ms).max(0.0));
+                if (i + 1) % 10 == 0 {
+                    eprintln!("bench detect: {case}, {threads} thread(s), {}/{} scenes", i + 1, args.scenes);
+                }
             }
+            let budget_ms = if full { FULL_SCENE_BUDGET_MS } else { FRAME_PERIOD_MS };
+            let total = Spread::of(&mut totals);
+            cases.push(CaseResult {
+                case: case.into(),
+                threads,
+                runs: args.scenes,
+                runs_with_a_box: with_box,
+                median_over_budget: total.median_ms / budget_ms,
+                total,
+                camera_inference: Spread::of(&mut camera),
+                view_inference: Spread::of(&mut view),
+                geometry: Spread::of(&mut geometry),
+                budget_ms,
+            });
         }
-        let budget_ms = if full { FULL_SCENE_BUDGET_MS } else { FRAME_PERIOD_MS };
-        let total = Spread::of(&mut totals);
-        cases.push(CaseResult {
-            case: case.into(),
-            runs: args.scenes,
-            runs_with_a_box: with_box,
-            median_over_budget: total.median_ms / budget_ms,
-            total,
-            camera_inference: Spread::of(&mut camera),
-            view_inference: Spread::of(&mut view),
-            geometry: Spread::of(&mut geometry),
-            budget_ms,
-        });
     }
     let report = BenchDetectReport { detector: detector_name, cases };
     print_report(&report);
@@ -157,12 +185,16 @@ pub fn run(args: &BenchDetectArgs) -> anyhow::Result<()> {
 
 fn print_report(report: &BenchDetectReport) {
     println!("RCV on 640x480 frames, detector {} (ms: median / p90)", report.detector);
-    println!("{:<11} {:>5} {:>13} {:>13} {:>13} {:>13} {:>8} {:>10}", "case", "boxes", "total", "camera model", "view model", "geometry", "budget", "median/bud");
+    println!(
+        "{:<11} {:>7} {:>5} {:>13} {:>13} {:>13} {:>13} {:>8} {:>10}",
+        "case", "threads", "boxes", "total", "camera model", "view model", "geometry", "budget", "median/bud"
+    );
     for c in &report.cases {
         let cell = |s: &Spread| format!("{:.1} / {:.1}", s.median_ms, s.p90_ms);
         println!(
-            "{:<11} {:>2}/{:<2} {:>13} {:>13} {:>13} {:>13} {:>8.0} {:>10.2}",
+            "{:<11} {:>7} {:>2}/{:<2} {:>13} {:>13} {:>13} {:>13} {:>8.0} {:>10.2}",
             c.case,
+            c.threads,
             c.runs_with_a_box,
             c.runs,
             cell(&c.total),
@@ -190,7 +222,7 @@ mod tests {
     fn the_ground_truth_detector_runs_both_cases_within_reason() {
         let dir = tempfile::tempdir().expect("temp dir");
         let json = dir.path().join("bench.json");
-        run(&BenchDetectArgs { scenes: 2, seed: 70_000, detector: DetectorChoice::GroundTruth, json: Some(json.clone()) }).expect("runs");
+        run(&BenchDetectArgs { scenes: 2, seed: 70_000, detector: DetectorChoice::GroundTruth, threads: vec![4], json: Some(json.clone()) }).expect("runs");
         let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).expect("json")).expect("parses");
         let cases = report["cases"].as_array().expect("cases");
         assert_eq!(cases.len(), 2);

@@ -87,8 +87,27 @@ pub fn model_paths() -> (PathBuf, PathBuf) {
 /// The camera-image and pseudo-view models, as RCV runs them. RCV filters camera
 /// detections by its own `min_score` and picks one pseudo-view detection of the
 /// frustum's class per view, so the models' low threshold only adds candidates.
+/// Each model runs on [`detector_threads`] ONNX Runtime threads.
 pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<CameraAndViewDetectors> {
-    let onnx = OnnxDetectorConfig { score_threshold: 0.1, ..OnnxDetectorConfig::default() };
+    load_models_with_threads(camera_model, view_model, detector_threads()?)
+}
+
+/// ONNX Runtime intra-op threads per model: `HANDOVER_DETECTOR_THREADS`, else 1
+/// (the other cores stay free for the controller and the service; see
+/// `handover bench detect --threads` for what more threads buy).
+pub fn detector_threads() -> anyhow::Result<usize> {
+    match std::env::var("HANDOVER_DETECTOR_THREADS") {
+        Err(_) => Ok(1),
+        Ok(text) => match text.trim().parse::<usize>() {
+            Ok(n) if (1..=64).contains(&n) => Ok(n),
+            _ => anyhow::bail!("HANDOVER_DETECTOR_THREADS must be a whole number of threads from 1 to 64, not {text:?}"),
+        },
+    }
+}
+
+/// [`load_models`] with an explicit number of ONNX Runtime threads per model.
+pub fn load_models_with_threads(camera_model: &Path, view_model: &Path, threads: usize) -> anyhow::Result<CameraAndViewDetectors> {
+    let onnx = OnnxDetectorConfig { score_threshold: 0.1, intra_threads: threads, ..OnnxDetectorConfig::default() };
     CameraAndViewDetectors::load(camera_model, view_model, &onnx)
         .with_context(|| format!("loading the detectors {} and {}", camera_model.display(), view_model.display()))
 }
