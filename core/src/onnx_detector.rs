@@ -246,25 +246,51 @@ pub fn letterbox(image: &RgbImage, input_size: (u32, u32), out: &mut Vec<f32>) -
     let fit = Letterbox::fit(image.dimensions(), input_size);
     let (nw, nh) = fit.scaled_size();
     let (nw, nh) = (nw.min(input_size.0), nh.min(input_size.1));
-    let scaled = if (nw, nh) == image.dimensions() {
-        image.clone()
+    let resized;
+    let (scaled, sw, sh): (&[u8], usize, usize) = if (nw, nh) == image.dimensions() {
+        (image.as_raw(), nw as usize, nh as usize)
+    } else if nw == 0 || nh == 0 {
+        (&[], 0, 0)
     } else {
-        image::imageops::resize(image, nw, nh, image::imageops::FilterType::Triangle)
+        resized = resize_rgb(image, nw, nh);
+        (&resized, nw as usize, nh as usize)
     };
     let (iw, ih) = (input_size.0 as usize, input_size.1 as usize);
     let plane = iw * ih;
     let start = out.len();
     out.resize(start + 3 * plane, 114.0 / 255.0);
     let (px, py) = (fit.pad_x as usize, fit.pad_y as usize);
-    for (x, y, pixel) in scaled.enumerate_pixels() {
-        let (u, v) = (px + x as usize, py + y as usize);
-        if u < iw && v < ih {
-            for c in 0..3 {
-                out[start + c * plane + v * iw + u] = f32::from(pixel.0[c]) / 255.0;
+    let (columns, rows) = (sw.min(iw.saturating_sub(px)), sh.min(ih.saturating_sub(py)));
+    let channels = &mut out[start..];
+    for y in 0..rows {
+        let source = &scaled[3 * y * sw..3 * (y * sw + columns)];
+        let row = (py + y) * iw + px;
+        for (c, plane_values) in channels.chunks_exact_mut(plane).enumerate() {
+            for (value, pixel) in plane_values[row..row + columns].iter_mut().zip(source.chunks_exact(3)) {
+                *value = f32::from(pixel[c]) / 255.0;
             }
         }
     }
     fit
+}
+
+/// `image` resized to `width` x `height` with an antialiased bilinear (triangle)
+/// filter, RGB bytes row by row. `fast_image_resize` (SIMD) rather than
+/// `image::imageops::resize`, which took about a third of the camera model's
+/// stage on a 640x480 frame.
+fn resize_rgb(image: &RgbImage, width: u32, height: u32) -> Vec<u8> {
+    use fast_image_resize::images::{Image, ImageRef};
+    use fast_image_resize::{FilterType, PixelType, ResizeAlg, ResizeOptions, Resizer};
+    let fallback = || image::imageops::resize(image, width, height, image::imageops::FilterType::Triangle).into_raw();
+    let Ok(source) = ImageRef::new(image.width(), image.height(), image.as_raw(), PixelType::U8x3) else {
+        return fallback();
+    };
+    let mut target = Image::new(width, height, PixelType::U8x3);
+    let options = ResizeOptions::new().resize_alg(ResizeAlg::Convolution(FilterType::Bilinear));
+    match Resizer::new().resize(&source, &mut target, &options) {
+        Ok(()) => target.into_vec(),
+        Err(_) => fallback(),
+    }
 }
 
 /// Decodes one image's rows of a YOLO output into detections in input pixels,
@@ -868,6 +894,30 @@ mod tests {
         // Boxes reaching into the padding are clipped to the image.
         let clipped = fit.to_image(&BoundingBox2d { x_min: -5.0, y_min: 0.0, x_max: 70.0, y_max: 64.0 });
         assert_eq!((clipped.x_min, clipped.y_min, clipped.x_max, clipped.y_max), (0.0, 0.0, 200.0, 100.0));
+    }
+
+    #[test]
+    fn letterboxing_matches_the_image_crates_triangle_filter() {
+        // The SIMD resize must give the model what `image::imageops::resize` with
+        // the triangle filter gives (the input the shipped models were checked on).
+        let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(3);
+        let image = RgbImage::from_fn(640, 480, |x, y| {
+            let noise: u8 = rand::Rng::random_range(&mut rng, 0..40);
+            image::Rgb([((x * 255) / 639) as u8, ((y * 255) / 479) as u8, noise.wrapping_add(((x / 40 + y / 40) % 2 * 200) as u8)])
+        });
+        let mut data = Vec::new();
+        let fit = letterbox(&image, (320, 320), &mut data);
+        assert_eq!((fit.pad_x, fit.pad_y), (0.0, 40.0));
+        let reference = image::imageops::resize(&image, 320, 240, image::imageops::FilterType::Triangle);
+        let mut worst = 0.0f32;
+        for (x, y, pixel) in reference.enumerate_pixels() {
+            for c in 0..3 {
+                let got = data[c * 320 * 320 + (y as usize + 40) * 320 + x as usize];
+                worst = worst.max((got - f32::from(pixel.0[c]) / 255.0).abs());
+            }
+        }
+        assert!(worst <= 2.0 / 255.0 + 1e-6, "largest difference {} levels", worst * 255.0);
+        assert!((data[5] - 114.0 / 255.0).abs() < 1e-6 && (data[320 * 320 - 1] - 114.0 / 255.0).abs() < 1e-6, "padding rows stay grey");
     }
 
     #[test]
