@@ -59,6 +59,10 @@ fn eval_detect_scores_rcv_against_the_pca_baseline_and_annotate_labels_frames() 
     assert_eq!(rcv["method"], "rcv");
     let map = |m: &serde_json::Value| m["mean_ap"][1].as_f64().expect("mAP");
     assert!(map(rcv) > 0.8 && map(rcv) > map(baseline), "rcv {} vs baseline {}", map(rcv), map(baseline));
+    // The boxes GoalGrasp plans on (completed, refined, rested on the table) are scored too.
+    assert_eq!(methods[2]["method"], "rcv+completion");
+    assert!(map(&methods[2]) > 0.8, "{}", methods[2]);
+    assert!(!methods[2]["per_class_matched_iou"].as_object().expect("per-class IoU").is_empty());
 
     let labels = dir.path().join("labels");
     let said = ok(&handover(&["annotate", "--detector", "ground-truth", "--frames", scenes.to_str().expect("utf-8"), "--out", labels.to_str().expect("utf-8")]));

@@ -178,6 +178,41 @@ pub fn fit_circle(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     (r2 > 0.0).then(|| (k.x + mx, k.y + my, r2.sqrt()))
 }
 
+/// A box axis within this angle of gravity counts as vertical for [`rest_on_table`], degrees.
+pub const UPRIGHT_TOLERANCE_DEG: f64 = 10.0;
+/// [`rest_on_table`] closes gaps up to this size under a box, metres; a larger
+/// gap means the object stands on something else.
+pub const MAX_TABLE_GAP_M: f64 = 0.02;
+
+/// The box grown down onto the table when it floats a little above it
+/// **(decision, beyond the thesis)**: RCV's box bounds the points it sees, and
+/// the points near the table are cut with the table, so the bottom edge sits a
+/// few millimetres up. An upright box (an axis within
+/// [`UPRIGHT_TOLERANCE_DEG`] of gravity) whose lowest point is above the table
+/// by less than [`MAX_TABLE_GAP_M`] gets that axis extended down to the table;
+/// any other box is returned as it was.
+pub fn rest_on_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TablePlane) -> OrientedBox3 {
+    let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
+    let m = bbox.rotation.matrix();
+    let Some((axis, cos)) = (0..3).map(|i| (i, m.column(i).dot(&g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
+        return *bbox;
+    };
+    if cos.abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
+        return *bbox;
+    }
+    let pose = nalgebra::Isometry3::from_parts(bbox.center.coords.into(), nalgebra::UnitQuaternion::from_rotation_matrix(&bbox.rotation));
+    let gap = table.lowest_height_of_box(&pose, &(bbox.size / 2.0));
+    if !(gap > 0.0 && gap < MAX_TABLE_GAP_M) {
+        return *bbox;
+    }
+    // Grow along the axis by the gap measured along it, towards the table.
+    let grow = gap / cos.abs();
+    let mut rested = *bbox;
+    rested.size[axis] += grow;
+    rested.center += m.column(axis).into_owned() * (cos.signum() * grow / 2.0);
+    rested
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -249,5 +284,30 @@ mod tests {
         assert!((axis_down - Vector3::y()).norm() < 1e-9, "stood upright");
         assert!((done.size - Vector3::new(0.08, 0.09, 0.08)).norm() < 1e-6, "{:?}", done.size);
         assert!((done.center - (axis - Vector3::new(0.0, 0.045, 0.0))).norm() < 1e-6, "{:?}", done.center);
+    }
+
+
+    #[test]
+    fn a_box_floating_just_above_the_table_is_grown_down_onto_it() {
+        let table = TablePlane { point: Point3::origin(), up: Vector3::z_axis() };
+        let down = -Vector3::z();
+        let cube = |z: f64, rotation: Rotation3<f64>| OrientedBox3 { center: Point3::new(0.2, 0.1, z), size: Vector3::new(0.1, 0.06, 0.08), rotation };
+        // Upright, bottom 1 cm up: 9 cm tall, centre 4.5 cm up.
+        let rested = rest_on_table(&cube(0.05, Rotation3::identity()), &down, &table);
+        assert!((rested.size.z - 0.09).abs() < 1e-12 && (rested.center.z - 0.045).abs() < 1e-12, "{rested:?}");
+        assert_eq!((rested.size.x, rested.size.y, rested.center.x), (0.1, 0.06, 0.2));
+        // The same box upside down (its z axis pointing down) grows the same way.
+        let flipped = rest_on_table(&cube(0.05, Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)), &down, &table);
+        assert!((flipped.size.z - 0.09).abs() < 1e-12 && (flipped.center.z - 0.045).abs() < 1e-12, "{flipped:?}");
+        // Left alone: on or in the table, far above it (on something else), or tilted.
+        for (z, rotation) in [
+            (0.04, Rotation3::identity()),
+            (0.035, Rotation3::identity()),
+            (0.07, Rotation3::identity()),
+            (0.06, Rotation3::from_axis_angle(&Vector3::x_axis(), 20f64.to_radians())),
+        ] {
+            let b = cube(z, rotation);
+            assert_eq!(rest_on_table(&b, &down, &table), b, "z {z}");
+        }
     }
 }

@@ -215,6 +215,8 @@ pub struct MethodMetrics {
     pub median_orientation_error_deg: f64,
     /// The same per class (classes whose boxes have an orientation).
     pub per_class_orientation_error_deg: BTreeMap<String, f64>,
+    /// Mean IoU of the matched boxes (at 0.25) per class.
+    pub per_class_matched_iou: BTreeMap<String, f64>,
     /// Fraction of detections that converged.
     pub convergence_rate: f64,
     /// Median time per scene, milliseconds.
@@ -291,8 +293,10 @@ fn metrics(name: &str, collected: &mut Collected, truth_counts: &BTreeMap<String
     let mut matched_ious = Vec::new();
     let mut orientation_errors = Vec::new();
     let mut per_class_orientation = BTreeMap::new();
+    let mut per_class_iou = BTreeMap::new();
     for (class, counts) in truth_counts {
         let mut class_errors = Vec::new();
+        let mut class_ious = Vec::new();
         let dets = collected.detections.get(class).map(Vec::as_slice).unwrap_or(&[]);
         let matches: Vec<ScoredMatch> = dets.iter().map(|(m, _, _)| m.clone()).collect();
         let results: Vec<ApResult> = IOU_THRESHOLDS.iter().map(|&t| average_precision(&matches, counts, t)).collect();
@@ -302,6 +306,7 @@ fn metrics(name: &str, collected: &mut Collected, truth_counts: &BTreeMap<String
             if let Some(&(g, iou)) = m.ious.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
                 if iou >= 0.25 {
                     matched_ious.push(iou);
+                    class_ious.push(iou);
                     if let Some(error) = orientation_error_deg(predicted, &truths[g]) {
                         orientation_errors.push(error);
                         class_errors.push(error);
@@ -311,6 +316,9 @@ fn metrics(name: &str, collected: &mut Collected, truth_counts: &BTreeMap<String
         }
         if !class_errors.is_empty() {
             per_class_orientation.insert(class.clone(), median(&mut class_errors));
+        }
+        if !class_ious.is_empty() {
+            per_class_iou.insert(class.clone(), class_ious.iter().sum::<f64>() / class_ious.len() as f64);
         }
     }
     let mean_ap = (0..IOU_THRESHOLDS.len())
@@ -326,6 +334,7 @@ fn metrics(name: &str, collected: &mut Collected, truth_counts: &BTreeMap<String
         mean_matched_iou: if matched_ious.is_empty() { 0.0 } else { matched_ious.iter().sum::<f64>() / matched_ious.len() as f64 },
         median_orientation_error_deg: median(&mut orientation_errors),
         per_class_orientation_error_deg: per_class_orientation,
+        per_class_matched_iou: per_class_iou,
         convergence_rate: if collected.total == 0 { 0.0 } else { collected.converged as f64 / collected.total as f64 },
         median_scene_ms: median(&mut collected.times_ms),
     }
@@ -340,7 +349,7 @@ fn collect(collected: &mut Collected, image: usize, class: &str, score: f64, pre
 /// Runs the evaluation over a folder of scenes.
 pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
     let folders = scene_folders(&args.scenes)?;
-    let (mut rcv_results, mut baseline) = (Collected::new(), Collected::new());
+    let (mut rcv_results, mut completed, mut baseline) = (Collected::new(), Collected::new(), Collected::new());
     let mut truth_counts: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     let mut objects = 0;
     let mut detector_name = String::new();
@@ -367,6 +376,18 @@ pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
             rcv_results.converged += usize::from(d.converged);
             collect(&mut rcv_results, image, &d.class, d.score, d.box_in_camera, &truths);
         }
+        // The same detections as GoalGrasp plans on them: round objects' boxes
+        // completed on the unseen side and refined from their points and the table.
+        if let Some(base_from_camera) = &loaded.base_from_camera {
+            let table_z = robot_io::sim::scene::Scene::load(&dir.join(robot_io::sim::scene_folder::SCENE_FILE)).map_or(0.0, |s| s.table.height);
+            let context = super::grasp::scene_context(base_from_camera, table_z);
+            completed.times_ms.push(rcv_results.times_ms.last().copied().unwrap_or(0.0));
+            for (d, object) in output.detections.iter().zip(super::grasp::scene_objects(&loaded.frame, &output.detections, &context)) {
+                completed.total += 1;
+                completed.converged += usize::from(d.converged);
+                collect(&mut completed, image, &d.class, d.score, object.bbox, &truths);
+            }
+        }
         // Baseline: the PCA-oriented box of each detection's frustum points.
         let start = Instant::now();
         let detections = loaded.detector.detect(&DetectorImage::plain(&loaded.frame.color))?;
@@ -388,7 +409,11 @@ pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
         objects,
         detector: detector_name,
         iou_thresholds: IOU_THRESHOLDS.to_vec(),
-        methods: vec![metrics("rcv", &mut rcv_results, &truth_counts), metrics("pca-baseline", &mut baseline, &truth_counts)],
+        methods: [("rcv", &mut rcv_results), ("pca-baseline", &mut baseline), ("rcv+completion", &mut completed)]
+            .into_iter()
+            .filter(|(_, c)| c.total > 0 || !c.times_ms.is_empty())
+            .map(|(name, c)| metrics(name, c, &truth_counts))
+            .collect(),
     })
 }
 
@@ -404,13 +429,16 @@ pub fn print_report(report: &EvalReport) {
         );
     }
     println!();
-    println!("per-class AP at 3D IoU 0.25 (objects)");
+    println!("per-class AP at 3D IoU 0.25 (objects), and mean IoU of the matched boxes");
     let classes: Vec<&String> = report.methods[0].per_class.keys().collect();
     for class in classes {
         let cells: Vec<String> = report
             .methods
             .iter()
-            .map(|m| m.per_class.get(class).map(|r| format!("{}: {:.3}", m.method, r[1].average_precision)).unwrap_or_default())
+            .map(|m| {
+                let iou = m.per_class_matched_iou.get(class).map_or_else(|| "-".to_owned(), |v| format!("{v:.2}"));
+                m.per_class.get(class).map(|r| format!("{}: {:.3} ({iou})", m.method, r[1].average_precision)).unwrap_or_default()
+            })
             .collect();
         let n = report.methods[0].per_class.get(class).map(|r| r[1].ground_truth).unwrap_or(0);
         println!("  {:<15} ({:>3})  {}", class, n, cells.join("   "));

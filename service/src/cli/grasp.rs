@@ -11,6 +11,7 @@ use handover_core::grasp::{
     antipodal_object_grasps,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
+use handover_core::grasp::box_refinement::rest_on_table;
 use handover_core::grasp::box_refinement::refine_box_with_points;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
@@ -63,9 +64,10 @@ pub fn scene_context(base_from_camera: &Isometry3<f64>, table_z: f64) -> SceneCo
 }
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
-/// segmented points, round objects' boxes completed on the unseen side, and
+/// segmented points, round objects' boxes completed on the unseen side,
 /// spheres' and containers' boxes refined from their points and the table
-/// ([`refine_box_with_points`]).
+/// ([`refine_box_with_points`]), and every upright box but a curved object's
+/// grown down onto the table when it floats just above it ([`rest_on_table`]).
 pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &SceneContext) -> Vec<SceneObject> {
     detections
         .iter()
@@ -81,7 +83,14 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
             let completed = ShapeFamily::of_class(&d.class)
                 .map(|family| {
                     let symmetric = complete_symmetric_box(&d.box_in_camera, family, &Point3::origin(), &context.gravity);
-                    refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref())
+                    let refined = refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref());
+                    // Curved objects keep their box: their generator fits the
+                    // points inside it, and a box grown to the table moved their
+                    // grasps (12 more failed trials in 500 with it).
+                    match &context.table {
+                        Some(table) if family != ShapeFamily::Curved => rest_on_table(&refined, &context.gravity, table),
+                        _ => refined,
+                    }
                 })
                 .unwrap_or(d.box_in_camera);
             SceneObject::new(d.class.clone(), d.score, completed).with_points(points)

@@ -96,9 +96,13 @@ pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<Cam
 /// (the other cores stay free for the controller and the service; see
 /// `handover bench detect --threads` for what more threads buy).
 pub fn detector_threads() -> anyhow::Result<usize> {
-    match std::env::var("HANDOVER_DETECTOR_THREADS") {
-        Err(_) => Ok(1),
-        Ok(text) => match text.trim().parse::<usize>() {
+    parse_detector_threads(std::env::var("HANDOVER_DETECTOR_THREADS").ok().as_deref())
+}
+
+fn parse_detector_threads(value: Option<&str>) -> anyhow::Result<usize> {
+    match value {
+        None => Ok(1),
+        Some(text) => match text.trim().parse::<usize>() {
             Ok(n) if (1..=64).contains(&n) => Ok(n),
             _ => anyhow::bail!("HANDOVER_DETECTOR_THREADS must be a whole number of threads from 1 to 64, not {text:?}"),
         },
@@ -145,6 +149,16 @@ mod tests {
     use super::*;
     use robot_io::sim::catalog::ObjectClass;
     use robot_io::sim::scene_generator::{SceneRequest, generate};
+
+    #[test]
+    fn detector_threads_default_to_one_and_reject_nonsense() {
+        assert_eq!(parse_detector_threads(None).expect("default"), 1);
+        assert_eq!(parse_detector_threads(Some(" 2 ")).expect("two"), 2);
+        for bad in ["0", "-1", "two", "65", ""] {
+            let e = parse_detector_threads(Some(bad)).expect_err(bad).to_string();
+            assert!(e.contains("HANDOVER_DETECTOR_THREADS") && e.contains("1 to 64"), "{e}");
+        }
+    }
 
     #[test]
     fn the_simulated_cell_can_detect_with_the_trained_models() {
