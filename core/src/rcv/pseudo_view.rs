@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 
 /// How pseudo-views are drawn.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct PseudoViewConfig {
     /// Width and height of both images, pixels (SPEC: 160-320).
     pub image_size: u32,

@@ -587,6 +587,16 @@ mod tests {
     }
 
     #[test]
+    fn a_partial_configuration_file_keeps_the_other_defaults() {
+        // The README's example: nested sections need only the fields they change.
+        let config: RcvConfig = serde_json::from_str(r#"{"max_steps": 5, "pseudo_view": {"image_size": 224}}"#).expect("parses");
+        assert_eq!(config.max_steps, 5);
+        assert_eq!(config.pseudo_view.image_size, 224);
+        assert_eq!(config.pseudo_view.margin, PseudoViewConfig::default().margin);
+        assert_eq!(config.axes, RcvConfig::default().axes);
+    }
+
+    #[test]
     fn lone_rotated_boxes_are_recovered_in_yaw_pitch_and_roll() {
         for (roll, pitch, yaw) in [(0.5, 0.3, 0.9), (-0.6, 0.4, 0.2), (0.3, -0.7, -1.1), (1.0, 0.2, 0.6)] {
             let truth = lone_box(roll, pitch, yaw);
