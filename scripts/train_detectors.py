@@ -20,14 +20,20 @@ to ONNX in the YOLOv8 layout ([1, 4 + C, N]) for `handover detect --detector onn
        ~/.cache/handover/train-venv/bin/pip install ultralytics==8.4.190 onnx==1.23.2 onnxruntime==1.31.1
 
 3. Train (CPU, one thread per detector, seeded; the two can run side by side).
-   The shipped models were trained in two stages, the second continuing from
-   the first's weights (--init) with the extra camera images:
+   The shipped camera model was trained in two stages, the second continuing
+   from the first's weights (--init) with the extra camera images; the
+   pseudo-view model in three, the third on pseudo-views labelled by each
+   object's silhouette (the labelling `handover dataset sim` does now; the
+   first two stages had the projected 3D box) with 500 extra scenes
+   (DATA/sim_extra_500: `dataset sim --scenes 500 --seed 20500 --val-every 0`):
 
        PY=~/.cache/handover/train-venv/bin/python
        $PY scripts/train_detectors.py --data DATA --work RUNS1 --scale 0.5 --out models
        $PY scripts/train_detectors.py --data DATA --work RUNS2 --init RUNS1 --only pseudo_view --minutes 85 --out models
        $PY scripts/train_detectors.py --data DATA --work RUNS2 --init RUNS1 --only camera --minutes 95 \
            --cache --extra-train DATA/sim_extra --out models
+       $PY scripts/train_detectors.py --data DATA --work RUNS3 --init RUNS2 --only pseudo_view --minutes 75 \
+           --cache --extra-train DATA/sim_extra_500 --out models
 
    models/training_report.json records each run (data, epochs, time, held-out
    accuracy through PyTorch and through ONNX Runtime).
