@@ -10,7 +10,9 @@
 //! models' inference (camera image, pseudo-views) and RCV's geometry (frustum,
 //! normals and axes, pseudo-view rendering, cross-view boxes and NMS), and set
 //! against its budget: the camera's frame period (33 ms) for one target, 150 ms
-//! for a full scene. One untimed run first loads the models.
+//! for a full scene. One untimed run first loads the models. With
+//! `--threads 1,2` both cases run once per ONNX Runtime thread count, so the
+//! counts are compared on the same scenes in one run.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -216,6 +218,26 @@ mod tests {
         let mut v: Vec<f64> = (1..=11).rev().map(f64::from).collect();
         let s = Spread::of(&mut v);
         assert_eq!((s.median_ms, s.p90_ms), (6.0, 10.0));
+    }
+
+    #[test]
+    fn each_thread_count_runs_both_cases_with_the_shipped_models() {
+        let dir = tempfile::tempdir().expect("temp dir");
+        let json = dir.path().join("bench.json");
+        run(&BenchDetectArgs { scenes: 1, seed: 70_000, detector: DetectorChoice::Onnx, threads: vec![1, 2], json: Some(json.clone()) })
+            .expect("runs (needs ONNX Runtime: scripts/setup.sh)");
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(json).expect("json")).expect("parses");
+        let rows: Vec<(String, u64)> = report["cases"]
+            .as_array()
+            .expect("cases")
+            .iter()
+            .map(|c| (c["case"].as_str().expect("case").to_owned(), c["threads"].as_u64().expect("threads")))
+            .collect();
+        let expected: Vec<(String, u64)> =
+            [("one target", 1), ("full scene", 1), ("one target", 2), ("full scene", 2)].iter().map(|(c, t)| (c.to_string(), *t)).collect();
+        assert_eq!(rows, expected);
+        let bad = run(&BenchDetectArgs { scenes: 1, seed: 70_000, detector: DetectorChoice::Onnx, threads: vec![0], json: None });
+        assert!(bad.expect_err("0 threads").to_string().contains("--threads"));
     }
 
     #[test]
