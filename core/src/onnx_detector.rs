@@ -12,6 +12,9 @@
 //!   loaded stays.
 //! - **Preprocessing.** [`letterbox`]: the image is scaled to fit the model's input
 //!   (aspect kept, bilinear), centred on grey 114 padding, RGB, values in 0..1, CHW.
+//!   A model with dynamic height and width runs on the smallest canvas, in
+//!   multiples of 32, that holds the scaled image ([`OnnxDetectorConfig::canvas_multiple`]):
+//!   a 640x480 frame at 320x256 rather than 320x320.
 //! - **Decoding.** The output layout is told from its shape and the class count
 //!   ([`OutputLayout::of_shape`]): YOLOv5 `[B, N, 5 + C]` (box, objectness, class
 //!   probabilities; score = objectness x class probability) or YOLOv8 `[B, 4 + C, N]`
@@ -144,6 +147,13 @@ pub struct OnnxDetectorConfig {
     pub expected_classes: Option<Vec<String>>,
     /// ONNX Runtime intra-op threads (0 lets ONNX Runtime choose).
     pub intra_threads: usize,
+    /// For a model whose input height and width are dynamic: letterbox onto the
+    /// smallest canvas that holds the scaled image, each side rounded up to this
+    /// multiple (a YOLO network's stride, 32), instead of the full input size.
+    /// A 640x480 frame for a 320 px model then runs at 320x256, not 320x320: the
+    /// same scale and pixels with less padding, a fifth less work. `None`
+    /// always uses the full input size.
+    pub canvas_multiple: Option<u32>,
 }
 
 impl Default for OnnxDetectorConfig {
@@ -156,6 +166,7 @@ impl Default for OnnxDetectorConfig {
             input_size: None,
             expected_classes: None,
             intra_threads: 1,
+            canvas_multiple: Some(32),
         }
     }
 }
@@ -550,6 +561,8 @@ pub struct OnnxDetector {
     input_size: (u32, u32),
     /// Fixed batch size of the input, `None` when dynamic.
     fixed_batch: Option<usize>,
+    /// Whether the input's height and width are dynamic.
+    dynamic_size: bool,
     classes: Vec<String>,
     config: OnnxDetectorConfig,
 }
@@ -643,7 +656,8 @@ impl OnnxDetector {
             return Err(invalid(format!("input size {input_size:?} is empty")));
         }
         let fixed_batch = (input_dims[0] > 0).then_some(input_dims[0] as usize);
-        Ok(OnnxDetector { session: Mutex::new(session), model_name, input_name, input_size, fixed_batch, classes, config })
+        let dynamic_size = input_dims[2] < 0 && input_dims[3] < 0;
+        Ok(OnnxDetector { session: Mutex::new(session), model_name, input_name, input_size, fixed_batch, dynamic_size, classes, config })
     }
 
     /// Chooses and checks the class list (see the module documentation).
@@ -700,15 +714,28 @@ impl OnnxDetector {
         &self.config
     }
 
+    /// The input `(width, height)` a batch runs at: the model's input size, or
+    /// for a dynamic-size model the smallest [`OnnxDetectorConfig::canvas_multiple`]
+    /// canvas that holds every image of the batch scaled as into the input size.
+    pub fn canvas_for(&self, images: &[DetectorImage<'_>]) -> (u32, u32) {
+        let (Some(multiple), true) = (self.config.canvas_multiple.filter(|m| *m > 0), self.dynamic_size) else {
+            return self.input_size;
+        };
+        let scaled = images.iter().map(|image| Letterbox::fit(image.color.dimensions(), self.input_size).scaled_size());
+        let (nw, nh) = scaled.fold((0, 0), |(w, h), (a, b)| (w.max(a), h.max(b)));
+        let round_up = |v: u32, limit: u32| v.div_ceil(multiple).saturating_mul(multiple).clamp(multiple.min(limit), limit);
+        (round_up(nw, self.input_size.0), round_up(nh, self.input_size.1))
+    }
+
     /// Runs one batch (at most the model's fixed batch size) through the session.
     fn run_chunk(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
         let run_error = |message: String| OnnxError::Run { model: self.model_name.clone(), message };
-        let (w, h) = self.input_size;
+        let (w, h) = self.canvas_for(images);
         let batch = self.fixed_batch.unwrap_or(images.len()).max(images.len());
         let mut data = Vec::with_capacity(batch * 3 * w as usize * h as usize);
         let mut boxes = Vec::with_capacity(images.len());
         for image in images {
-            boxes.push(letterbox(image.color, self.input_size, &mut data));
+            boxes.push(letterbox(image.color, (w, h), &mut data));
         }
         // A fixed batch larger than the request is filled with padding images.
         data.resize(batch * 3 * w as usize * h as usize, 114.0 / 255.0);

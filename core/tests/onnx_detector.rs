@@ -83,7 +83,9 @@ fn yolov5_output_decodes_to_the_same_detections() {
 
 #[test]
 fn boxes_are_mapped_back_through_the_letterbox() {
-    let detector = load("yolov8_constant.onnx");
+    // The full 64x64 input, not the smallest canvas.
+    let full = OnnxDetectorConfig { canvas_multiple: None, ..OnnxDetectorConfig::default() };
+    let detector = OnnxDetector::load(&data("yolov8_constant.onnx"), full.clone()).expect("loads");
     // 128x64 into 64x64: scale 1/2, 16 rows of padding above and below.
     let image = white(128, 64);
     let found = detector.detect(&DetectorImage::plain(&image)).expect("runs");
@@ -98,12 +100,33 @@ fn boxes_are_mapped_back_through_the_letterbox() {
         ]
     );
     // A box wholly in the padding vanishes rather than becoming a degenerate box.
-    let config = OnnxDetectorConfig { input_size: Some((64, 64)), ..OnnxDetectorConfig::default() };
+    let config = OnnxDetectorConfig { input_size: Some((64, 64)), ..full };
     let detector = OnnxDetector::load(&data("yolov8_constant.onnx"), config).expect("loads");
     let tall = white(16, 64); // scale 1, 24 columns of padding each side
     let found = detector.detect(&DetectorImage::plain(&tall)).expect("runs");
     assert!(found.iter().all(|d| d.bbox.area() > 0.0 && d.bbox.x_max <= 16.0 && d.bbox.x_min >= 0.0), "{found:?}");
     assert!(found.iter().all(|d| d.bbox != BoundingBox2d { x_min: 0.0, y_min: 0.0, x_max: 0.0, y_max: 0.0 }));
+}
+
+#[test]
+fn a_dynamic_size_model_runs_on_the_smallest_canvas_that_holds_the_image() {
+    let detector = load("yolov8_constant.onnx");
+    let (wide, square, tall) = (white(128, 64), white(64, 64), white(16, 64));
+    let canvas = |image: &RgbImage| detector.canvas_for(&[DetectorImage::plain(image)]);
+    // Scaled by 1/2 to 64x32: a 64x32 canvas; a square image keeps the full input.
+    assert_eq!(canvas(&wide), (64, 32));
+    assert_eq!(canvas(&square), (64, 64));
+    // 16 columns round up to 32; a batch takes the largest canvas any image needs.
+    assert_eq!(canvas(&tall), (32, 64));
+    assert_eq!(detector.canvas_for(&[DetectorImage::plain(&wide), DetectorImage::plain(&tall)]), (64, 64));
+    // With no padding rows the constant model's boxes map back at scale 2 from row 0.
+    let found = detector.detect(&DetectorImage::plain(&wide)).expect("runs");
+    let boxes: Vec<[f64; 4]> = summary(&found).into_iter().map(|s| s.2).collect();
+    assert_eq!(boxes, vec![[24.0, 24.0, 56.0, 56.0], [26.0, 24.0, 58.0, 56.0], [86.0, 60.0, 106.0, 64.0]]);
+    // Turned off, the full input size is used.
+    let full = OnnxDetector::load(&data("yolov8_constant.onnx"), OnnxDetectorConfig { canvas_multiple: None, ..OnnxDetectorConfig::default() })
+        .expect("loads");
+    assert_eq!(full.canvas_for(&[DetectorImage::plain(&wide)]), (64, 64));
 }
 
 #[test]
