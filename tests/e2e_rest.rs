@@ -202,7 +202,7 @@ fn a_stop_during_motion_halts_the_arm_until_a_caregiver_resumes() {
     assert!(drift < 0.002, "the arm moved {drift} m after the stop");
     let killed = server.wait_task(&ann, id, Duration::from_secs(10), ended);
     assert_eq!(killed["status"], "killed", "{killed:#}");
-    assert!(killed["failure"].as_str().unwrap().contains("too close"));
+    assert!(killed["failure"].as_str().unwrap().contains("too close"), "{killed:#}");
 
     // New requests wait while it is stopped; a patient cannot resume, a caregiver can.
     let next = server.send("POST", "/api/v1/tasks", Some(&ann), &json!({"item": "apple"})).body["id"].as_i64().unwrap();

@@ -593,10 +593,11 @@ impl App {
 
     /// Halts the arm at once and blocks motion until a caregiver resumes.
     pub async fn stop(&self, who: &Principal, reason: Option<&str>) -> AppResult<RobotStatus> {
-        // The arm first: nothing may delay it.
-        let arm_answer = self.arm.emergency_stop();
+        // The arm first: nothing may delay it but naming the reason, which the
+        // worker reads from the flag when it ends the task.
         let reason = reason.map(str::trim).filter(|r| !r.is_empty()).map(|r| r.chars().take(200).collect::<String>());
         let reason = reason.unwrap_or_else(|| format!("stop pressed by {}", who.user.display_name));
+        let arm_answer = self.arm.emergency_stop(&reason);
         self.store.set_robot_stop(true, Some(&reason), Some(who.user.id)).await?;
         let status = self.status.update(|s| {
             s.stopped = true;
@@ -738,7 +739,7 @@ impl App {
             stored.stopped.then(|| stored.reason.clone().unwrap_or_else(|| "stopped before the restart".into()))
         };
         if let Some(reason) = stopped {
-            let _ = self.arm.emergency_stop();
+            let _ = self.arm.emergency_stop(&reason);
             self.status.update(|s| {
                 s.stopped = true;
                 s.stop_reason = Some(reason);

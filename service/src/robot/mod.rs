@@ -24,10 +24,13 @@ pub use perception::{Perceived, Perception};
 /// How often a running motion is checked for its end and for a stop.
 pub const MOTION_POLL: Duration = Duration::from_millis(5);
 
-/// The stop flag shared by the APIs and the worker.
+/// The stop flag shared by the APIs and the worker, with the stop's reason.
 #[derive(Debug, Default)]
 pub struct StopFlag {
     stopped: AtomicBool,
+    /// Set before the flag is raised, so whoever sees the flag can say why
+    /// (the reason reaches SQLite only after the arm has halted).
+    reason: Mutex<Option<String>>,
 }
 
 impl StopFlag {
@@ -35,9 +38,21 @@ impl StopFlag {
     pub fn is_stopped(&self) -> bool {
         self.stopped.load(Ordering::SeqCst)
     }
-    /// Blocks or unblocks motion.
+    /// Blocks or unblocks motion; unblocking forgets the reason.
     pub fn set(&self, stopped: bool) {
+        if !stopped {
+            *self.reason.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = None;
+        }
         self.stopped.store(stopped, Ordering::SeqCst);
+    }
+    /// Blocks motion, recording why first.
+    pub fn stop_because(&self, reason: &str) {
+        *self.reason.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = Some(reason.to_owned());
+        self.stopped.store(true, Ordering::SeqCst);
+    }
+    /// Why motion is blocked, when the stop gave a reason.
+    pub fn reason(&self) -> Option<String> {
+        self.reason.lock().unwrap_or_else(std::sync::PoisonError::into_inner).clone()
     }
 }
 
@@ -87,9 +102,9 @@ impl SharedArm {
         &self.stop
     }
 
-    /// Sets the stop flag and halts the arm now; returns the arm's own answer.
-    pub fn emergency_stop(&self) -> Result<(), ArmError> {
-        self.stop.set(true);
+    /// Sets the stop flag with its reason and halts the arm now; returns the arm's own answer.
+    pub fn emergency_stop(&self, reason: &str) -> Result<(), ArmError> {
+        self.stop.stop_because(reason);
         self.with_arm(|arm| arm.stop())
     }
 
@@ -224,4 +239,33 @@ pub struct RobotStatus {
     pub holding: bool,
     /// `simulated` or `xarm`.
     pub arm: &'static str,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_stop_carries_its_reason_until_the_robot_is_resumed() {
+        let flag = StopFlag::default();
+        assert!(!flag.is_stopped() && flag.reason().is_none());
+        flag.stop_because("too close");
+        assert!(flag.is_stopped());
+        assert_eq!(flag.reason().as_deref(), Some("too close"));
+        flag.set(false);
+        assert!(!flag.is_stopped() && flag.reason().is_none(), "resuming forgets the reason");
+        // Whoever sees the flag raised also sees the reason (it is written first).
+        let flag = Arc::new(StopFlag::default());
+        let seen = std::thread::scope(|scope| {
+            let watcher = scope.spawn(|| loop {
+                if flag.is_stopped() {
+                    return flag.reason();
+                }
+                std::hint::spin_loop();
+            });
+            flag.stop_because("stop pressed by Ann");
+            watcher.join().expect("watcher")
+        });
+        assert_eq!(seen.as_deref(), Some("stop pressed by Ann"));
+    }
 }

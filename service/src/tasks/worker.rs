@@ -600,8 +600,14 @@ impl Worker {
         let current = self.store(self.context.store.task(task.id))?.unwrap_or_else(|| task.clone());
         match ending {
             Ending::Killed => {
-                let stop = self.store(self.context.store.robot_stop())?;
-                let why = stop.reason.map(|r| format!(": {r}")).unwrap_or_default();
+                // The flag's reason first: it is set before the arm halts, the stored one just after.
+                let flagged = self.station.arm.stop_flag().reason();
+                let why = match flagged {
+                    Some(r) => Some(r),
+                    None => self.store(self.context.store.robot_stop())?.reason,
+                }
+                .map(|r| format!(": {r}"))
+                .unwrap_or_default();
                 self.change(
                     task.id,
                     TaskChange {
