@@ -120,7 +120,7 @@ pub fn local_width(points_in_object: &[Point3<f64>], x: f64, closing: &Vector3<f
         hi = hi.max(s);
         n += 1;
     }
-    (n >= MIN_WIDTH_POINTS).then(|| hi - lo + WIDTH_MARGIN_M)
+    (n >= MIN_WIDTH_POINTS).then_some(hi - lo + WIDTH_MARGIN_M)
 }
 
 #[cfg(test)]

@@ -377,7 +377,8 @@ pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
             collect(&mut rcv_results, image, &d.class, d.score, d.box_in_camera, &truths);
         }
         // The same detections as GoalGrasp plans on them: round objects' boxes
-        // completed on the unseen side and refined from their points and the table.
+        // completed on the unseen side and refined from their points, upright
+        // boxes grown onto the table (`grasp::scene_objects`).
         if let Some(base_from_camera) = &loaded.base_from_camera {
             let table_z = robot_io::sim::scene::Scene::load(&dir.join(robot_io::sim::scene_folder::SCENE_FILE)).map_or(0.0, |s| s.table.height);
             let context = super::grasp::scene_context(base_from_camera, table_z);

@@ -11,8 +11,7 @@ use handover_core::grasp::{
     antipodal_object_grasps,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
-use handover_core::grasp::box_refinement::rest_on_table;
-use handover_core::grasp::box_refinement::refine_box_with_points;
+use handover_core::grasp::box_refinement::{refine_box_with_points, rest_on_table};
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
