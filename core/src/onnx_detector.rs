@@ -154,6 +154,11 @@ pub struct OnnxDetectorConfig {
     /// same scale and pixels with less padding, a fifth less work. `None`
     /// always uses the full input size.
     pub canvas_multiple: Option<u32>,
+    /// Enlarge images smaller than the input to fill it (YOLO's default). The
+    /// pseudo-view model of [`CameraAndViewDetectors`] runs with `false`: RCV
+    /// renders views at the model's input scale and cuts them to their points
+    /// (`PseudoViewConfig::crop_multiple`), and a cut view must keep that scale.
+    pub scale_up: bool,
 }
 
 impl Default for OnnxDetectorConfig {
@@ -167,6 +172,7 @@ impl Default for OnnxDetectorConfig {
             expected_classes: None,
             intra_threads: 1,
             canvas_multiple: Some(32),
+            scale_up: true,
         }
     }
 }
@@ -225,11 +231,13 @@ pub struct Letterbox {
 
 impl Letterbox {
     /// The letterbox that fits an `image_size` image into an `input_size` input,
-    /// as ultralytics computes it (padding split evenly, rounded).
-    pub fn fit(image_size: (u32, u32), input_size: (u32, u32)) -> Letterbox {
+    /// as ultralytics computes it (padding split evenly, rounded); with
+    /// `scale_up` false a smaller image keeps its size (ultralytics' `scaleup`).
+    pub fn fit(image_size: (u32, u32), input_size: (u32, u32), scale_up: bool) -> Letterbox {
         let (w, h) = (f64::from(image_size.0.max(1)), f64::from(image_size.1.max(1)));
         let (iw, ih) = (f64::from(input_size.0), f64::from(input_size.1));
-        let scale = (iw / w).min(ih / h);
+        let fitted = (iw / w).min(ih / h);
+        let scale = if scale_up { fitted } else { fitted.min(1.0) };
         let (nw, nh) = ((w * scale).round(), (h * scale).round());
         Letterbox { scale, pad_x: ((iw - nw) / 2.0 - 0.1).round().max(0.0), pad_y: ((ih - nh) / 2.0 - 0.1).round().max(0.0), image_size }
     }
@@ -252,9 +260,10 @@ impl Letterbox {
 }
 
 /// Letterboxes `image` into an `input_size` (width, height) model input: CHW RGB
-/// floats in 0..1, padding grey 114, appended to `out`.
-pub fn letterbox(image: &RgbImage, input_size: (u32, u32), out: &mut Vec<f32>) -> Letterbox {
-    let fit = Letterbox::fit(image.dimensions(), input_size);
+/// floats in 0..1, padding grey 114, appended to `out` (see [`Letterbox::fit`]
+/// for `scale_up`).
+pub fn letterbox(image: &RgbImage, input_size: (u32, u32), scale_up: bool, out: &mut Vec<f32>) -> Letterbox {
+    let fit = Letterbox::fit(image.dimensions(), input_size, scale_up);
     let (nw, nh) = fit.scaled_size();
     let (nw, nh) = (nw.min(input_size.0), nh.min(input_size.1));
     let resized;
@@ -721,7 +730,7 @@ impl OnnxDetector {
         let (Some(multiple), true) = (self.config.canvas_multiple.filter(|m| *m > 0), self.dynamic_size) else {
             return self.input_size;
         };
-        let scaled = images.iter().map(|image| Letterbox::fit(image.color.dimensions(), self.input_size).scaled_size());
+        let scaled = images.iter().map(|image| Letterbox::fit(image.color.dimensions(), self.input_size, self.config.scale_up).scaled_size());
         let (nw, nh) = scaled.fold((0, 0), |(w, h), (a, b)| (w.max(a), h.max(b)));
         let round_up = |v: u32, limit: u32| v.div_ceil(multiple).saturating_mul(multiple).clamp(multiple.min(limit), limit);
         (round_up(nw, self.input_size.0), round_up(nh, self.input_size.1))
@@ -735,7 +744,7 @@ impl OnnxDetector {
         let mut data = Vec::with_capacity(batch * 3 * w as usize * h as usize);
         let mut boxes = Vec::with_capacity(images.len());
         for image in images {
-            boxes.push(letterbox(image.color, (w, h), &mut data));
+            boxes.push(letterbox(image.color, (w, h), self.config.scale_up, &mut data));
         }
         // A fixed batch larger than the request is filled with padding images.
         data.resize(batch * 3 * w as usize * h as usize, 114.0 / 255.0);
@@ -781,10 +790,25 @@ impl Detector2d for OnnxDetector {
         if images.is_empty() {
             return Ok(Vec::new());
         }
+        // Images that need the same canvas run together, so a small image is not
+        // padded to a large one's canvas (pseudo-views cut to their points differ).
+        let mut groups: Vec<((u32, u32), Vec<usize>)> = Vec::new();
+        for (i, image) in images.iter().enumerate() {
+            let canvas = self.canvas_for(std::slice::from_ref(image));
+            match groups.iter_mut().find(|(c, _)| *c == canvas) {
+                Some((_, members)) => members.push(i),
+                None => groups.push((canvas, vec![i])),
+            }
+        }
         let chunk = self.fixed_batch.unwrap_or(images.len()).max(1);
-        let mut out = Vec::with_capacity(images.len());
-        for part in images.chunks(chunk) {
-            out.extend(self.run_chunk(part)?);
+        let mut out = vec![Vec::new(); images.len()];
+        for (_, members) in groups {
+            for part in members.chunks(chunk) {
+                let batch: Vec<DetectorImage<'_>> = part.iter().map(|&i| images[i]).collect();
+                for (&i, found) in part.iter().zip(self.run_chunk(&batch)?) {
+                    out[i] = found;
+                }
+            }
         }
         Ok(out)
     }
@@ -824,9 +848,11 @@ pub struct CameraAndViewDetectors {
 impl CameraAndViewDetectors {
     /// Loads (or reuses, see [`shared_detector`]) both models. Their class lists
     /// must be the same: RCV keeps only pseudo-view detections of the camera
-    /// detection's class.
+    /// detection's class. The pseudo-view model never enlarges its images
+    /// ([`OnnxDetectorConfig::scale_up`]).
     pub fn load(camera: &Path, view: &Path, config: &OnnxDetectorConfig) -> Result<CameraAndViewDetectors, OnnxError> {
-        let pair = CameraAndViewDetectors { camera: shared_detector(camera, config)?, view: shared_detector(view, config)? };
+        let view_config = OnnxDetectorConfig { scale_up: false, ..config.clone() };
+        let pair = CameraAndViewDetectors { camera: shared_detector(camera, config)?, view: shared_detector(view, &view_config)? };
         if pair.camera.classes() != pair.view.classes() {
             return Err(OnnxError::Classes {
                 model: pair.view.name(),
@@ -908,7 +934,7 @@ mod tests {
         // 200x100 into 64x64: scale 0.32, scaled 64x32, 16 rows of padding above.
         let image = RgbImage::from_pixel(200, 100, image::Rgb([255, 0, 0]));
         let mut data = Vec::new();
-        let fit = letterbox(&image, (64, 64), &mut data);
+        let fit = letterbox(&image, (64, 64), true, &mut data);
         assert_eq!(data.len(), 3 * 64 * 64);
         assert!((fit.scale - 0.32).abs() < 1e-12);
         assert_eq!((fit.pad_x, fit.pad_y), (0.0, 16.0));
@@ -933,7 +959,7 @@ mod tests {
             image::Rgb([((x * 255) / 639) as u8, ((y * 255) / 479) as u8, noise.wrapping_add(((x / 40 + y / 40) % 2 * 200) as u8)])
         });
         let mut data = Vec::new();
-        let fit = letterbox(&image, (320, 320), &mut data);
+        let fit = letterbox(&image, (320, 320), true, &mut data);
         assert_eq!((fit.pad_x, fit.pad_y), (0.0, 40.0));
         let reference = image::imageops::resize(&image, 320, 240, image::imageops::FilterType::Triangle);
         let mut worst = 0.0f32;

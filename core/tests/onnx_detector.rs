@@ -242,7 +242,37 @@ fn rcv_pairs_route_pseudo_views_to_the_view_model_and_share_sessions() {
     assert_eq!(summary(&pair.detect(&DetectorImage::plain(&image)).expect("runs")), expected());
     // A mixed batch is split between the models.
     assert_eq!(pair.detect_batch(&[DetectorImage::plain(&image), view]).expect("runs").len(), 2);
+    // Pseudo-views, cut to their points at the model's scale, are never enlarged.
+    assert!(!pair.view.config().scale_up && pair.camera.config().scale_up);
 
     let e = CameraAndViewDetectors::load(&data("yolov8_constant.onnx"), &data("yolov8_other_classes.onnx"), &config).expect_err("mismatch");
     assert!(e.to_string().contains("class list mismatch") && e.to_string().contains("cup"), "{e}");
+}
+
+#[test]
+fn a_batch_of_different_sizes_runs_each_size_on_its_own_canvas_in_order() {
+    // Pseudo-views cut to their points differ in size: each must get what it
+    // would get alone, not the padding of the largest canvas in the batch.
+    let detector = load("yolov8_constant.onnx");
+    let (wide, tall, square) = (white(128, 64), white(16, 64), white(64, 64));
+    let images = [DetectorImage::plain(&wide), DetectorImage::plain(&tall), DetectorImage::plain(&square), DetectorImage::plain(&wide)];
+    let together = detector.detect_batch(&images).expect("runs");
+    let alone: Vec<Vec<Detection2d>> = images.iter().map(|image| detector.detect(image).expect("runs")).collect();
+    assert_eq!(together, alone);
+    // The wide image alone runs on 64x32 (three boxes); on the batch's largest canvas it would have four.
+    assert_eq!(together[0].len(), 3);
+}
+
+#[test]
+fn without_scale_up_a_small_image_keeps_its_size() {
+    let small = white(16, 32);
+    let enlarging = load("yolov8_constant.onnx");
+    assert_eq!(enlarging.canvas_for(&[DetectorImage::plain(&small)]), (32, 64), "YOLO's default: scaled by 2 to 32x64");
+    let keeping = OnnxDetector::load(&data("yolov8_constant.onnx"), OnnxDetectorConfig { scale_up: false, ..OnnxDetectorConfig::default() })
+        .expect("loads");
+    assert_eq!(keeping.canvas_for(&[DetectorImage::plain(&small)]), (32, 32), "scale 1: 16 columns round up to 32");
+    let found = keeping.detect(&DetectorImage::plain(&small)).expect("runs");
+    assert!(found.iter().all(|d| d.bbox.x_max <= 16.0 && d.bbox.y_max <= 32.0), "{found:?}");
+    // A larger image is still scaled down to fit.
+    assert_eq!(keeping.canvas_for(&[DetectorImage::plain(&white(128, 64))]), (64, 32));
 }

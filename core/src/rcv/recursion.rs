@@ -61,6 +61,10 @@ pub struct RcvConfig {
     /// Gravity in the camera frame (`+y` for a level camera), used to pick the
     /// vertical projection axis; `None` lets the axis method decide.
     pub gravity_in_camera: Option<Vector3<f64>>,
+    /// Threads for the geometry of the hypotheses that run in step (normals,
+    /// axes, rendering, boxes); the view detector still gets one batch per step.
+    /// The result does not depend on it.
+    pub threads: usize,
 }
 
 impl Default for RcvConfig {
@@ -79,6 +83,7 @@ impl Default for RcvConfig {
             min_score: 0.25,
             view_class_fallback: true,
             gravity_in_camera: None,
+            threads: 1,
         }
     }
 }
@@ -105,7 +110,9 @@ pub struct Detection3d {
     pub pixels: Vec<(u32, u32)>,
 }
 
-/// Time spent per stage, milliseconds, summed over all frustums of a call.
+/// Time spent per stage, milliseconds, summed over all frustums of a call (and
+/// over threads when [`RcvConfig::threads`] is above 1: then the stages add up
+/// to more than the call's wall time).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct StageTimings {
     /// Camera-image detector.
@@ -120,6 +127,18 @@ pub struct StageTimings {
     pub view_detector_ms: f64,
     /// Cross-view boxes, segmentation, convergence, NMS.
     pub boxes_ms: f64,
+}
+
+impl StageTimings {
+    /// Adds another set of timings (another thread's) to these.
+    pub fn add(&mut self, other: &StageTimings) {
+        self.image_detector_ms += other.image_detector_ms;
+        self.frustum_ms += other.frustum_ms;
+        self.axes_ms += other.axes_ms;
+        self.pseudo_view_ms += other.pseudo_view_ms;
+        self.view_detector_ms += other.view_detector_ms;
+        self.boxes_ms += other.boxes_ms;
+    }
 }
 
 /// RCV's result for a frame.
@@ -155,6 +174,70 @@ struct Track {
     box_in_camera: Option<OrientedBox3>,
 }
 
+/// A hypothesis between two recursion steps.
+enum Stage {
+    /// Step 0 of one frustum (camera axes); its views may show several objects of the class.
+    Frustum { points: Vec<ColoredPoint> },
+    /// Steps 1.. of one object of a frustum; `steps` is the number already run.
+    Refining { track: Track, steps: usize },
+}
+
+/// A hypothesis and where its result goes.
+struct Hypothesis<'a> {
+    /// The camera detection's index and the object's rank in its frustum: the
+    /// results come out in this order, as if the frustums ran one after another.
+    key: (usize, usize),
+    detection: &'a Detection2d,
+    stage: Stage,
+}
+
+/// A hypothesis whose views for the next step are rendered, waiting for the view detector.
+struct Rendered<'a> {
+    hypothesis: Hypothesis<'a>,
+    camera_from_next: Isometry3<f64>,
+    front: PseudoView,
+    side: PseudoView,
+}
+
+/// What one step of a hypothesis leads to.
+enum Outcome<'a> {
+    Done((usize, usize), Detection3d),
+    Next(Hypothesis<'a>),
+}
+
+/// A detection that RCV could not turn into a converged box, with the reason.
+fn not_converged(detection: &Detection2d, reason: String, box_in_camera: OrientedBox3, steps: usize, pixels: Vec<(u32, u32)>) -> Detection3d {
+    Detection3d {
+        class: detection.class.clone(),
+        score: detection.score,
+        box_in_camera,
+        image_box: detection.bbox,
+        converged: false,
+        reason: Some(reason),
+        steps,
+        pixels,
+    }
+}
+
+/// The result of a track: its last box and points.
+fn track_result(detection: &Detection2d, track: &Track, converged: bool, reason: Option<String>, steps: usize) -> Detection3d {
+    Detection3d {
+        class: detection.class.clone(),
+        score: detection.score,
+        box_in_camera: track.box_in_camera.unwrap_or_else(empty_box),
+        image_box: detection.bbox,
+        converged,
+        reason,
+        steps,
+        pixels: track.points.iter().map(|p| p.pixel).collect(),
+    }
+}
+
+/// The coarse box of points, or an empty one.
+fn coarse_or_empty(points: &[ColoredPoint]) -> OrientedBox3 {
+    coarse_box(points).unwrap_or_else(empty_box)
+}
+
 impl Rcv<'_> {
     /// Detects every object (`target` = `None`) or only objects of class `target`.
     pub fn detect(&self, frame: &RgbdFrame, target: Option<&str>) -> Result<RcvOutput, DetectorError> {
@@ -166,10 +249,7 @@ impl Rcv<'_> {
         image_detections.retain(|d| d.score >= self.config.min_score && target.is_none_or(|t| d.class == t));
         image_detections.sort_by(|a, b| b.score.total_cmp(&a.score));
 
-        let mut detections = Vec::new();
-        for detection in &image_detections {
-            detections.extend(self.detect_in_frustum(frame, detection, &mut timings)?);
-        }
+        let detections = self.detect_in_frustums(frame, &image_detections, &mut timings)?;
         let start = Instant::now();
         let scored: Vec<(OrientedBox3, f64)> = detections.iter().map(|d| (d.box_in_camera, d.score)).collect();
         let classes: Vec<&str> = detections.iter().map(|d| d.class.as_str()).collect();
@@ -188,60 +268,198 @@ impl Rcv<'_> {
         detection: &Detection2d,
         timings: &mut StageTimings,
     ) -> Result<Vec<Detection3d>, DetectorError> {
-        let config = &self.config;
-        let start = Instant::now();
-        let mut points = frustum_points(frame, &detection.bbox);
-        subsample(&mut points, config.max_points);
-        timings.frustum_ms += ms_since(start);
-        let not_converged = |reason: String, box_in_camera: OrientedBox3, steps: usize, pixels: Vec<(u32, u32)>| Detection3d {
-            class: detection.class.clone(),
-            score: detection.score,
-            box_in_camera,
-            image_box: detection.bbox,
-            converged: false,
-            reason: Some(reason),
-            steps,
-            pixels,
-        };
-        if points.len() < config.min_points {
-            // Nothing to build a box from: reported, not dropped.
-            let reason = format!("frustum has {} valid depth points (fewer than {})", points.len(), config.min_points);
-            let coarse = coarse_box(&points).unwrap_or(OrientedBox3 {
-                center: Point3::origin(),
-                size: Vector3::zeros(),
-                rotation: Rotation3::identity(),
-            });
-            return Ok(vec![not_converged(reason, coarse, 0, points.iter().map(|p| p.pixel).collect())]);
-        }
-        let footprint_per_m = 1.0 / frame.intrinsics.fx.min(frame.intrinsics.fy);
+        self.detect_in_frustums(frame, std::slice::from_ref(detection), timings)
+    }
 
-        // Step 0: camera axes; several objects of the class may share the frustum.
-        let centroid = centroid_of(&points);
-        let camera_from_frame0 = Isometry3::from_parts(Translation3::from(centroid.coords), UnitQuaternion::identity());
+    /// Runs the recursion for every camera-image detection, all frustums in
+    /// step: each step's pseudo-views of every unfinished hypothesis go to the
+    /// view detector as one batch (an 8-object scene: one batch of 16 views per
+    /// step instead of 8 batches of 2), each hypothesis' front and side view in
+    /// turn. The results are those of running the frustums one by one, in the
+    /// detections' order.
+    pub fn detect_in_frustums(
+        &self,
+        frame: &RgbdFrame,
+        detections: &[Detection2d],
+        timings: &mut StageTimings,
+    ) -> Result<Vec<Detection3d>, DetectorError> {
+        let config = &self.config;
+        let footprint_per_m = 1.0 / frame.intrinsics.fx.min(frame.intrinsics.fy);
+        let mut done: Vec<((usize, usize), Detection3d)> = Vec::new();
+        let mut active: Vec<Hypothesis<'_>> = Vec::new();
+        for (index, detection) in detections.iter().enumerate() {
+            let start = Instant::now();
+            let mut points = frustum_points(frame, &detection.bbox);
+            subsample(&mut points, config.max_points);
+            timings.frustum_ms += ms_since(start);
+            if points.len() < config.min_points {
+                // Nothing to build a box from: reported, not dropped.
+                let reason = format!("frustum has {} valid depth points (fewer than {})", points.len(), config.min_points);
+                let pixels = points.iter().map(|p| p.pixel).collect();
+                done.push(((index, 0), not_converged(detection, reason, coarse_or_empty(&points), 0, pixels)));
+                continue;
+            }
+            active.push(Hypothesis { key: (index, 0), detection, stage: Stage::Frustum { points } });
+        }
+        while !active.is_empty() {
+            let steps = map_in_parallel(std::mem::take(&mut active), config.threads, timings, |hypothesis, timings| {
+                self.render_step(hypothesis, footprint_per_m, timings)
+            });
+            let mut rendered = Vec::with_capacity(steps.len());
+            for step in steps {
+                match step {
+                    Ok(r) => rendered.push(r),
+                    Err((key, result)) => done.push((key, result)),
+                }
+            }
+            if rendered.is_empty() {
+                break;
+            }
+            let images: Vec<DetectorImage<'_>> = rendered.iter().flat_map(|r| [view_image(&r.front), view_image(&r.side)]).collect();
+            let start = Instant::now();
+            let found = self.view_detector.detect_batch(&images)?;
+            timings.view_detector_ms += ms_since(start);
+            if found.len() != images.len() {
+                return Err(DetectorError::Model(format!("the view detector gave {} results for {} images", found.len(), images.len())));
+            }
+            drop(images);
+            let work: Vec<(Rendered<'_>, &[Vec<Detection2d>])> = rendered.into_iter().zip(found.chunks_exact(2)).collect();
+            let outcomes = map_in_parallel(work, config.threads, timings, |(r, views_found), timings| {
+                self.finish_step(r, &views_found[0], &views_found[1], timings)
+            });
+            for outcome in outcomes.into_iter().flatten() {
+                match outcome {
+                    Outcome::Done(key, result) => done.push((key, result)),
+                    Outcome::Next(next) => active.push(next),
+                }
+            }
+        }
+        done.sort_by_key(|(key, _)| *key);
+        Ok(done.into_iter().map(|(_, result)| result).collect())
+    }
+
+    /// Chooses the next step's frame and renders its front and side
+    /// pseudo-views (steps a-c), or ends the hypothesis (criterion 3, too few points).
+    #[allow(clippy::result_large_err)]
+    fn render_step<'a>(
+        &self,
+        mut hypothesis: Hypothesis<'a>,
+        footprint_per_m: f64,
+        timings: &mut StageTimings,
+    ) -> Result<Rendered<'a>, ((usize, usize), Detection3d)> {
+        let config = &self.config;
+        let (key, detection) = (hypothesis.key, hypothesis.detection);
+        let camera_from_next = match &mut hypothesis.stage {
+            Stage::Frustum { points } => {
+                // Step 0: the camera axes at the frustum's centroid.
+                Isometry3::from_parts(Translation3::from(centroid_of(points).coords), UnitQuaternion::identity())
+            }
+            Stage::Refining { track, steps } => {
+                if *steps >= config.max_steps {
+                    // Criterion 3: the step budget is a convergence criterion of the thesis (5.2.3).
+                    return Err((key, track_result(detection, track, true, None, *steps)));
+                }
+                if track.points.len() < config.min_points {
+                    let reason = format!("only {} points left inside the box at step {steps}", track.points.len());
+                    return Err((key, track_result(detection, track, false, Some(reason), *steps)));
+                }
+                self.next_frame(track, timings)
+            }
+        };
+        let points = match &hypothesis.stage {
+            Stage::Frustum { points } => points,
+            Stage::Refining { track, .. } => &track.points,
+        };
         let start = Instant::now();
-        let views = render_views(&points, &camera_from_frame0, footprint_per_m, &config.pseudo_view);
+        let views = render_views(points, &camera_from_next, footprint_per_m, &config.pseudo_view);
         timings.pseudo_view_ms += ms_since(start);
         let Some([front, side]) = views else {
-            return Ok(vec![not_converged("no finite points in the frustum".into(), coarse_box(&points).unwrap_or_else(empty_box), 0, Vec::new())]);
+            return Err((
+                key,
+                match hypothesis.stage {
+                    Stage::Frustum { points } => {
+                        not_converged(detection, "no finite points in the frustum".into(), coarse_or_empty(&points), 0, Vec::new())
+                    }
+                    Stage::Refining { track, steps } => {
+                        track_result(detection, &track, false, Some(format!("no finite points at step {steps}")), steps)
+                    }
+                },
+            ));
         };
+        Ok(Rendered { hypothesis, camera_from_next, front, side })
+    }
+
+    /// Step a: projection axes from a track's points, expressed in its previous
+    /// frame, and the new frame they give (the Eq. 5.1 chain).
+    fn next_frame(&self, track: &mut Track, timings: &mut StageTimings) -> Isometry3<f64> {
+        let config = &self.config;
         let start = Instant::now();
-        let found = self.view_detector.detect_batch(&[view_image(&front), view_image(&side)])?;
-        timings.view_detector_ms += ms_since(start);
+        let camera_centre = Point3::origin();
+        let normals_in_camera = track.normals.get_or_insert_with(|| {
+            let positions: Vec<Point3<f64>> = track.points.iter().map(|p| p.position).collect();
+            estimate_sampled_normals_towards(&positions, config.axes.normal_neighbours, &camera_centre, config.axes.max_normals)
+        });
+        let frame_from_camera = track.camera_from_frame.inverse();
+        let local: Vec<Point3<f64>> = track.points.iter().map(|p| frame_from_camera * p.position).collect();
+        let local_normals: Vec<Vector3<f64>> = normals_in_camera.iter().map(|n| frame_from_camera.rotation * n).collect();
+        let gravity = config.gravity_in_camera.map(|g| frame_from_camera.rotation * g);
+        let choice = projection_axes(config.axis_method, &local, &local_normals, gravity, &config.axes);
+        let local_centroid = centroid_of_points(&local);
+        let previous_from_next =
+            Isometry3::from_parts(Translation3::from(local_centroid.coords), UnitQuaternion::from_rotation_matrix(&choice.rotation));
+        timings.axes_ms += ms_since(start);
+        track.camera_from_frame * previous_from_next
+    }
+
+    /// Steps d-g with the view detector's results: the cross-view box, the
+    /// points inside it, and whether the hypothesis has converged. Step 0 may
+    /// start several hypotheses, one per front/side pair.
+    fn finish_step<'a>(
+        &self,
+        rendered: Rendered<'a>,
+        front_found: &[Detection2d],
+        side_found: &[Detection2d],
+        timings: &mut StageTimings,
+    ) -> Vec<Outcome<'a>> {
+        let Rendered { hypothesis, camera_from_next, front, side } = rendered;
+        let (key, detection) = (hypothesis.key, hypothesis.detection);
+        match hypothesis.stage {
+            Stage::Frustum { points } => self.finish_frustum(key, detection, points, &camera_from_next, (&front, front_found), (&side, side_found), timings),
+            Stage::Refining { track, steps } => {
+                vec![self.finish_refinement(key, detection, track, steps, camera_from_next, (&front, front_found), (&side, side_found), timings)]
+            }
+        }
+    }
+
+    /// Step 0's detections: one hypothesis per pair of front and side
+    /// detections whose vertical extents overlap (SPEC 1.2d).
+    #[allow(clippy::too_many_arguments)]
+    fn finish_frustum<'a>(
+        &self,
+        key: (usize, usize),
+        detection: &'a Detection2d,
+        points: Vec<ColoredPoint>,
+        camera_from_frame0: &Isometry3<f64>,
+        (front, front_all): (&PseudoView, &[Detection2d]),
+        (side, side_all): (&PseudoView, &[Detection2d]),
+        timings: &mut StageTimings,
+    ) -> Vec<Outcome<'a>> {
+        let config = &self.config;
         let of_class = |ds: &[Detection2d]| -> Vec<Detection2d> {
             let named: Vec<Detection2d> = ds.iter().filter(|d| d.class == detection.class).cloned().collect();
             if named.is_empty() && config.view_class_fallback { ds.to_vec() } else { named }
         };
-        let (front_found, side_found) = (of_class(&found[0]), of_class(&found[1]));
+        let (front_found, side_found) = (of_class(front_all), of_class(side_all));
+        let all_pixels = |points: &[ColoredPoint]| points.iter().map(|p| p.pixel).collect();
         if front_found.is_empty() || side_found.is_empty() {
             let which = if front_found.is_empty() { "front" } else { "side" };
             let reason = format!("the {which} pseudo-view shows no {} at step 0", detection.class);
-            return Ok(vec![not_converged(reason, coarse_box(&points).unwrap_or_else(empty_box), 0, points.iter().map(|p| p.pixel).collect())]);
+            return vec![Outcome::Done(key, not_converged(detection, reason, coarse_or_empty(&points), 0, all_pixels(&points)))];
         }
-        // Pair front and side detections whose vertical extents overlap (SPEC 1.2d).
         let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
         for (i, f) in front_found.iter().enumerate() {
             for (j, s) in side_found.iter().enumerate() {
-                let overlap = range_overlap(vertical_range_of(&front, &f.bbox), vertical_range_of(&side, &s.bbox));
+                let overlap = range_overlap(vertical_range_of(front, &f.bbox), vertical_range_of(side, &s.bbox));
                 if overlap > 0.3 {
                     pairs.push((overlap * f.score * s.score, i, j));
                 }
@@ -249,7 +467,7 @@ impl Rcv<'_> {
         }
         pairs.sort_by(|a, b| b.0.total_cmp(&a.0));
         let (mut used_front, mut used_side) = (Vec::new(), Vec::new());
-        let mut results = Vec::new();
+        let mut next = Vec::new();
         for (_, i, j) in pairs {
             if used_front.contains(&i) || used_side.contains(&j) {
                 continue;
@@ -257,121 +475,119 @@ impl Rcv<'_> {
             used_front.push(i);
             used_side.push(j);
             let start = Instant::now();
-            let box_in_frame = cross_view_box(&front, &front_found[i].bbox, &side, &side_found[j].bbox);
-            let box_in_camera = to_camera(&camera_from_frame0, &box_in_frame);
+            let box_in_frame = cross_view_box(front, &front_found[i].bbox, side, &side_found[j].bbox);
+            let box_in_camera = to_camera(camera_from_frame0, &box_in_frame);
             let inside = segment(&points, &box_in_camera, config.segmentation_margin_m);
             timings.boxes_ms += ms_since(start);
             let track = Track {
-                camera_from_frame: camera_from_frame0,
+                camera_from_frame: *camera_from_frame0,
                 points: inside.into_iter().map(|i| points[i]).collect(),
                 normals: None,
                 box_in_camera: Some(box_in_camera),
             };
-            results.push(self.refine(track, detection, footprint_per_m, timings)?);
+            next.push(Outcome::Next(Hypothesis { key: (key.0, next.len()), detection, stage: Stage::Refining { track, steps: 1 } }));
         }
-        if results.is_empty() {
+        if next.is_empty() {
             let reason = format!("the front and side views show {} at different heights", detection.class);
-            results.push(not_converged(reason, coarse_box(&points).unwrap_or_else(empty_box), 0, points.iter().map(|p| p.pixel).collect()));
+            next.push(Outcome::Done(key, not_converged(detection, reason, coarse_or_empty(&points), 0, all_pixels(&points))));
         }
-        Ok(results)
+        next
     }
 
-    /// Steps 1.. of one hypothesis until a convergence criterion holds.
-    fn refine(
+    /// A refinement step's detections: one per view, the one that best agrees
+    /// with the previous box.
+    #[allow(clippy::too_many_arguments)]
+    fn finish_refinement<'a>(
         &self,
+        key: (usize, usize),
+        detection: &'a Detection2d,
         mut track: Track,
-        detection: &Detection2d,
-        footprint_per_m: f64,
+        mut steps: usize,
+        camera_from_next: Isometry3<f64>,
+        (front, front_all): (&PseudoView, &[Detection2d]),
+        (side, side_all): (&PseudoView, &[Detection2d]),
         timings: &mut StageTimings,
-    ) -> Result<Detection3d, DetectorError> {
+    ) -> Outcome<'a> {
         let config = &self.config;
-        let camera_centre = Point3::origin();
-        let mut steps = 1;
-        let finish = |track: &Track, converged: bool, reason: Option<String>, steps: usize| Detection3d {
-            class: detection.class.clone(),
-            score: detection.score,
-            box_in_camera: track.box_in_camera.unwrap_or_else(empty_box),
-            image_box: detection.bbox,
-            converged,
-            reason,
-            steps,
-            pixels: track.points.iter().map(|p| p.pixel).collect(),
+        let previous_box_in_next = track.box_in_camera.map(|b| to_frame(&camera_from_next, &b));
+        let pick = |view: &PseudoView, ds: &[Detection2d]| -> Option<Detection2d> {
+            let expected = previous_box_in_next.map(|b| projected_box(view, &b));
+            let any_named = ds.iter().any(|d| d.class == detection.class);
+            ds.iter()
+                .filter(|d| d.class == detection.class || (!any_named && config.view_class_fallback))
+                .map(|d| {
+                    let overlap = expected.map_or(1.0, |e| d.bbox.iou(&e).max(1e-3));
+                    (d.score * overlap, d)
+                })
+                .max_by(|a, b| a.0.total_cmp(&b.0))
+                .map(|(_, d)| d.clone())
         };
-        while steps < config.max_steps {
-            if track.points.len() < config.min_points {
-                let reason = format!("only {} points left inside the box at step {steps}", track.points.len());
-                return Ok(finish(&track, false, Some(reason), steps));
-            }
-            // a. Projection axes from the current points, expressed in the previous frame (Eq. 5.1 chain).
-            let start = Instant::now();
-            let normals_in_camera = track.normals.get_or_insert_with(|| {
-                let positions: Vec<Point3<f64>> = track.points.iter().map(|p| p.position).collect();
-                estimate_sampled_normals_towards(&positions, config.axes.normal_neighbours, &camera_centre, config.axes.max_normals)
-            });
-            let frame_from_camera = track.camera_from_frame.inverse();
-            let local: Vec<Point3<f64>> = track.points.iter().map(|p| frame_from_camera * p.position).collect();
-            let local_normals: Vec<Vector3<f64>> = normals_in_camera.iter().map(|n| frame_from_camera.rotation * n).collect();
-            let gravity = config.gravity_in_camera.map(|g| frame_from_camera.rotation * g);
-            let choice = projection_axes(config.axis_method, &local, &local_normals, gravity, &config.axes);
-            let local_centroid = centroid_of_points(&local);
-            let previous_from_next = Isometry3::from_parts(
-                Translation3::from(local_centroid.coords),
-                UnitQuaternion::from_rotation_matrix(&choice.rotation),
-            );
-            let camera_from_next = track.camera_from_frame * previous_from_next;
-            timings.axes_ms += ms_since(start);
-
-            // b-c. Points in the new frame, pseudo-views.
-            let start = Instant::now();
-            let views = render_views(&track.points, &camera_from_next, footprint_per_m, &config.pseudo_view);
-            timings.pseudo_view_ms += ms_since(start);
-            let Some([front, side]) = views else {
-                return Ok(finish(&track, false, Some(format!("no finite points at step {steps}")), steps));
-            };
-            // d. Detect, one detection per view.
-            let start = Instant::now();
-            let found = self.view_detector.detect_batch(&[view_image(&front), view_image(&side)])?;
-            timings.view_detector_ms += ms_since(start);
-            let previous_box_in_next = track.box_in_camera.map(|b| to_frame(&camera_from_next, &b));
-            let pick = |view: &PseudoView, ds: &[Detection2d]| -> Option<Detection2d> {
-                let expected = previous_box_in_next.map(|b| projected_box(view, &b));
-                let any_named = ds.iter().any(|d| d.class == detection.class);
-                ds.iter()
-                    .filter(|d| d.class == detection.class || (!any_named && config.view_class_fallback))
-                    .map(|d| {
-                        let overlap = expected.map_or(1.0, |e| d.bbox.iou(&e).max(1e-3));
-                        (d.score * overlap, d)
-                    })
-                    .max_by(|a, b| a.0.total_cmp(&b.0))
-                    .map(|(_, d)| d.clone())
-            };
-            let (Some(front_det), Some(side_det)) = (pick(&front, &found[0]), pick(&side, &found[1])) else {
-                let which = if pick(&front, &found[0]).is_none() { "front" } else { "side" };
-                let reason = format!("the {which} pseudo-view shows no {} at step {steps}", detection.class);
-                return Ok(finish(&track, false, Some(reason), steps));
-            };
-            // e-f. Cross-view box, segmentation.
-            let start = Instant::now();
-            let box_in_camera = to_camera(&camera_from_next, &cross_view_box(&front, &front_det.bbox, &side, &side_det.bbox));
-            let inside = segment(&track.points, &box_in_camera, config.segmentation_margin_m);
-            // g. Convergence.
-            let axes_turn = axis_change_deg(&track.camera_from_frame.rotation.to_rotation_matrix(), &camera_from_next.rotation.to_rotation_matrix());
-            let box_change = track.box_in_camera.map_or(f64::INFINITY, |b| box_change_m(&b, &box_in_camera));
-            steps += 1;
-            if inside.len() >= config.min_points {
-                track.normals = track.normals.map(|n| inside.iter().map(|&i| n[i]).collect());
-                track.points = inside.iter().map(|&i| track.points[i]).collect();
-            }
-            track.camera_from_frame = camera_from_next;
-            track.box_in_camera = Some(box_in_camera);
-            timings.boxes_ms += ms_since(start);
-            if steps > 2 && (axes_turn < config.axis_tolerance_deg || box_change < config.box_tolerance_m) {
-                return Ok(finish(&track, true, None, steps));
-            }
+        let (Some(front_det), Some(side_det)) = (pick(front, front_all), pick(side, side_all)) else {
+            let which = if pick(front, front_all).is_none() { "front" } else { "side" };
+            let reason = format!("the {which} pseudo-view shows no {} at step {steps}", detection.class);
+            return Outcome::Done(key, track_result(detection, &track, false, Some(reason), steps));
+        };
+        // e-f. Cross-view box, segmentation.
+        let start = Instant::now();
+        let box_in_camera = to_camera(&camera_from_next, &cross_view_box(front, &front_det.bbox, side, &side_det.bbox));
+        let inside = segment(&track.points, &box_in_camera, config.segmentation_margin_m);
+        // g. Convergence.
+        let axes_turn = axis_change_deg(&track.camera_from_frame.rotation.to_rotation_matrix(), &camera_from_next.rotation.to_rotation_matrix());
+        let box_change = track.box_in_camera.map_or(f64::INFINITY, |b| box_change_m(&b, &box_in_camera));
+        steps += 1;
+        if inside.len() >= config.min_points {
+            track.normals = track.normals.map(|n| inside.iter().map(|&i| n[i]).collect());
+            track.points = inside.iter().map(|&i| track.points[i]).collect();
         }
-        // Criterion 3: the step budget is a convergence criterion of the thesis (5.2.3).
-        Ok(finish(&track, true, None, steps))
+        track.camera_from_frame = camera_from_next;
+        track.box_in_camera = Some(box_in_camera);
+        timings.boxes_ms += ms_since(start);
+        if steps > 2 && (axes_turn < config.axis_tolerance_deg || box_change < config.box_tolerance_m) {
+            return Outcome::Done(key, track_result(detection, &track, true, None, steps));
+        }
+        Outcome::Next(Hypothesis { key, detection, stage: Stage::Refining { track, steps } })
     }
+}
+
+/// `step` applied to every item, on up to `threads` threads (the calling one
+/// included) over contiguous chunks; the results keep the items' order. Each
+/// thread times into its own [`StageTimings`], added to `timings` at the end.
+fn map_in_parallel<T: Send, R: Send>(
+    items: Vec<T>,
+    threads: usize,
+    timings: &mut StageTimings,
+    step: impl Fn(T, &mut StageTimings) -> R + Sync,
+) -> Vec<R> {
+    let threads = threads.clamp(1, items.len().max(1));
+    if threads == 1 {
+        return items.into_iter().map(|item| step(item, timings)).collect();
+    }
+    let chunk = items.len().div_ceil(threads);
+    let mut chunks: Vec<Vec<T>> = Vec::with_capacity(threads);
+    let mut rest = items.into_iter().peekable();
+    while rest.peek().is_some() {
+        chunks.push(rest.by_ref().take(chunk).collect());
+    }
+    let step = &step;
+    let run = move |chunk: Vec<T>| {
+        let mut own = StageTimings::default();
+        let results: Vec<R> = chunk.into_iter().map(|item| step(item, &mut own)).collect();
+        (results, own)
+    };
+    let mut chunks = chunks.into_iter();
+    let first = chunks.next().unwrap_or_default();
+    let parts: Vec<(Vec<R>, StageTimings)> = std::thread::scope(|scope| {
+        let others: Vec<_> = chunks.map(|c| scope.spawn(move || run(c))).collect();
+        let mut parts = vec![run(first)];
+        parts.extend(others.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))));
+        parts
+    });
+    let mut results = Vec::new();
+    for (part, own) in parts {
+        results.extend(part);
+        timings.add(&own);
+    }
+    results
 }
 
 fn empty_box() -> OrientedBox3 {
@@ -627,6 +843,50 @@ mod tests {
         for truth in [a, b] {
             let best = out.detections.iter().map(|d| iou_3d(&d.box_in_camera, &truth)).fold(0.0, f64::max);
             assert!(best > 0.5, "{best}");
+        }
+    }
+
+    /// A view detector that records the size of every batch it is given.
+    struct Counting<'a>(&'a GroundTruthDetector, std::sync::Mutex<Vec<usize>>);
+    impl Detector2d for Counting<'_> {
+        fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
+            self.0.detect(image)
+        }
+        fn detect_batch(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, DetectorError> {
+            self.1.lock().expect("not poisoned").push(images.len());
+            images.iter().map(|image| self.0.detect(image)).collect()
+        }
+        fn name(&self) -> String {
+            "counting".into()
+        }
+    }
+
+    #[test]
+    fn frustums_run_in_step_with_one_view_batch_per_step_and_the_results_of_running_them_one_by_one_on_any_thread_count() {
+        let boxes = [
+            OrientedBox3 { center: Point3::new(-0.25, 0.0, 0.9), ..lone_box(0.4, 0.3, 0.2) },
+            OrientedBox3 { center: Point3::new(0.0, 0.05, 0.85), ..lone_box(-0.3, 0.2, 0.7) },
+            OrientedBox3 { center: Point3::new(0.25, -0.05, 0.95), ..lone_box(0.2, -0.4, -0.5) },
+        ];
+        let (frame, detector) = frame_of(&boxes);
+        let counting = Counting(&detector, std::sync::Mutex::new(Vec::new()));
+        let rcv = Rcv { image_detector: &detector, view_detector: &counting, config: RcvConfig::default() };
+        let camera = detector.detect(&DetectorImage::plain(&frame.color)).expect("labels");
+        assert_eq!(camera.len(), 3);
+        let together = rcv.detect_in_frustums(&frame, &camera, &mut StageTimings::default()).expect("runs");
+        let batches = counting.1.lock().expect("not poisoned").clone();
+        // Step 0 and every later step: one batch holding both views of every unfinished frustum.
+        assert!(batches.len() <= rcv.config.max_steps, "{batches:?}");
+        assert_eq!(batches[0], 6, "{batches:?}");
+        let one_by_one: Vec<Detection3d> =
+            camera.iter().flat_map(|d| rcv.detect_in_frustum(&frame, d, &mut StageTimings::default()).expect("runs")).collect();
+        assert_eq!(together, one_by_one);
+        // Two threads for the geometry: the same results, in the same order.
+        let threaded = Rcv { config: RcvConfig { threads: 2, ..RcvConfig::default() }, ..rcv };
+        assert_eq!(threaded.detect_in_frustums(&frame, &camera, &mut StageTimings::default()).expect("runs"), together);
+        for truth in boxes {
+            let best = together.iter().map(|d| iou_3d(&d.box_in_camera, &truth)).fold(0.0, f64::max);
+            assert!(best > 0.8, "{best}");
         }
     }
 

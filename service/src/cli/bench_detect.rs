@@ -11,8 +11,9 @@
 //! normals and axes, pseudo-view rendering, cross-view boxes and NMS), and set
 //! against its budget: the camera's frame period (33 ms) for one target, 150 ms
 //! for a full scene. One untimed run first loads the models. With
-//! `--threads 1,2` both cases run once per ONNX Runtime thread count, so the
-//! counts are compared on the same scenes in one run.
+//! `--threads 1,2` both cases run once per thread count (ONNX Runtime's per
+//! model and RCV's for its geometry), so the counts are compared on the same
+//! scenes in one run.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -20,7 +21,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use handover_core::detector2d::Detector2d;
-use handover_core::rcv::recursion::{Rcv, StageTimings};
+use handover_core::rcv::recursion::{Rcv, RcvConfig, StageTimings};
 use robot_io::sim::render::{RenderOptions, render};
 use robot_io::sim::scene_folder::write_scene_folder;
 use robot_io::sim::scene_generator::{SceneRequest, generate};
@@ -45,9 +46,10 @@ pub struct BenchDetectArgs {
     /// The 2D detectors.
     #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
-    /// ONNX Runtime threads per model, one run of both cases for each (comma-separated,
-    /// so the counts are compared in one run on the same machine state); by default
-    /// `HANDOVER_DETECTOR_THREADS`, else 1. Ignored by the ground-truth detector.
+    /// Threads: ONNX Runtime's per model and RCV's for its geometry, one run of both
+    /// cases for each (comma-separated, so the counts are compared in one run on the
+    /// same machine state); by default `HANDOVER_DETECTOR_THREADS`, else 1. The
+    /// ground-truth detector runs once, on one thread.
     #[arg(long, value_delimiter = ',')]
     pub threads: Vec<usize>,
     /// Write the results as JSON here too.
@@ -77,7 +79,7 @@ impl Spread {
 pub struct CaseResult {
     /// "one target" or "full scene".
     pub case: String,
-    /// ONNX Runtime threads per model (1 for the ground-truth detector, which has none).
+    /// ONNX Runtime threads per model and RCV's geometry threads (1 for the ground-truth detector).
     pub threads: usize,
     /// Runs timed.
     pub runs: usize,
@@ -143,7 +145,7 @@ pub fn run(args: &BenchDetectArgs) -> anyhow::Result<()> {
                     None => loaded.detector.as_ref(),
                 };
                 detector_name = detector.name();
-                let config = rcv_config(None, loaded.base_from_camera.as_ref())?;
+                let config = RcvConfig { threads, ..rcv_config(None, loaded.base_from_camera.as_ref())? };
                 let rcv = Rcv { image_detector: detector, view_detector: detector, config };
                 if i == 0 {
                     rcv.detect(&loaded.frame, target.as_deref())?; // loads the models, warms the caches

@@ -37,7 +37,7 @@ use clap::{Args, Subcommand};
 use handover_core::detector2d::{Detection2d, Detector2d, DetectorError, DetectorImage};
 use handover_core::onnx_detector::{OnnxDetector, OnnxDetectorConfig};
 use handover_core::rcv::ground_truth_detector::GroundTruthDetector;
-use handover_core::rcv::recursion::Rcv;
+use handover_core::rcv::recursion::{Rcv, RcvConfig};
 use handover_core::{BoundingBox2d, RgbdFrame};
 use image::RgbImage;
 use nalgebra::{DMatrix, DVector, Matrix3, Point3, Vector3};
@@ -184,16 +184,15 @@ impl Detector2d for CaptureViews<'_> {
 
     fn detect_batch(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, DetectorError> {
         let found = self.inner.detect_batch(images)?;
-        if let ([front, side], [front_found, side_found]) = (images, found.as_slice()) {
-            let capture = |image: &DetectorImage<'_>, detections: &[Detection2d]| CapturedView {
-                image: image.color.clone(),
-                source_pixels: image.source_pixels.map(<[_]>::to_vec).unwrap_or_default(),
-                detections: detections.to_vec(),
-            };
-            self.pairs
-                .lock()
-                .unwrap_or_else(std::sync::PoisonError::into_inner)
-                .push([capture(front, front_found), capture(side, side_found)]);
+        // RCV's batches hold each hypothesis' front and side view in turn.
+        let capture = |image: &DetectorImage<'_>, detections: &[Detection2d]| CapturedView {
+            image: image.color.clone(),
+            source_pixels: image.source_pixels.map(<[_]>::to_vec).unwrap_or_default(),
+            detections: detections.to_vec(),
+        };
+        let mut pairs = self.pairs.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        for (views, views_found) in images.chunks_exact(2).zip(found.chunks_exact(2)) {
+            pairs.push([capture(&views[0], &views_found[0]), capture(&views[1], &views_found[1])]);
         }
         Ok(found)
     }
@@ -239,7 +238,7 @@ impl ViewPairProjection {
 
 /// Each filled pixel of a view with the camera-frame point it shows.
 fn view_correspondences(view: &CapturedView, frame: &RgbdFrame) -> Vec<((f64, f64), Point3<f64>)> {
-    let size = view.image.width() as usize;
+    let width = view.image.width() as usize;
     let mut out = Vec::new();
     for (i, source) in view.source_pixels.iter().enumerate() {
         let Some((u, v)) = *source else { continue };
@@ -250,7 +249,7 @@ fn view_correspondences(view: &CapturedView, frame: &RgbdFrame) -> Vec<((f64, f6
         if !(z > 0.0 && z.is_finite()) {
             continue;
         }
-        let pixel = ((i % size) as f64 + 0.5, (i / size) as f64 + 0.5);
+        let pixel = ((i % width) as f64 + 0.5, (i / width) as f64 + 0.5);
         out.push((pixel, frame.intrinsics.unproject(u, v, z)));
     }
     out
@@ -501,7 +500,7 @@ pub fn sim_dataset(args: &SimDatasetArgs) -> anyhow::Result<()> {
         let mask = &rendered.instances;
         let truth_detector = GroundTruthDetector::new(mask.width, mask.height, mask.ids.clone(), object_classes(&rendered.truth))?;
         let capture = CaptureViews::new(&truth_detector);
-        let config = rcv_config(None, Some(&generated.scene.camera.base_from_camera))?;
+        let config = square_views(rcv_config(None, Some(&generated.scene.camera.base_from_camera))?);
         let rcv = Rcv { image_detector: &truth_detector, view_detector: &capture, config };
         rcv.detect(&rendered.frame, None)?;
         let camera_from_base = generated.scene.camera.base_from_camera.inverse();
@@ -525,7 +524,7 @@ pub fn sim_dataset(args: &SimDatasetArgs) -> anyhow::Result<()> {
             };
             fit_rms.push(projection.rms_px);
             for (view, captured) in pair.iter().enumerate() {
-                let size = captured.image.width();
+                let (width, height) = captured.image.dimensions();
                 let mut pixels: BTreeMap<u16, usize> = BTreeMap::new();
                 for (u, v) in captured.source_pixels.iter().flatten() {
                     *pixels.entry(mask.get(*u, *v)).or_default() += 1;
@@ -535,7 +534,7 @@ pub fn sim_dataset(args: &SimDatasetArgs) -> anyhow::Result<()> {
                     .filter(|(_, count)| **count >= args.min_view_pixels)
                     .filter_map(|(id, count)| shapes.get(id).map(|shape| (shape, *count)))
                     .map(|((class, points), count)| {
-                        (Label { class: *class, bbox: clip(&projection.project_points(view, points), size, size) }, count)
+                        (Label { class: *class, bbox: clip(&projection.project_points(view, points), width, height) }, count)
                     })
                     .filter(|(l, count)| {
                         l.bbox.width() >= 2.0 && l.bbox.height() >= 2.0 && *count as f64 >= args.min_view_fill * l.bbox.area()
@@ -627,6 +626,16 @@ struct ViewRecord {
     pair: usize,
 }
 
+/// RCV's configuration with square pseudo-views, for training data: a YOLO
+/// trainer enlarges a smaller image to its input size, which would teach the
+/// model a scale RCV never shows it. RCV cuts its views from these squares at
+/// the same scale (`PseudoViewConfig::crop_multiple`), so a model trained on
+/// them sees the same pixels at inference.
+fn square_views(mut config: RcvConfig) -> RcvConfig {
+    config.pseudo_view.crop_multiple = None;
+    config
+}
+
 /// Runs `handover dataset pseudo-views`.
 pub fn pseudo_views(args: &PseudoViewsArgs) -> anyhow::Result<()> {
     let classes_path = args.classes.clone().unwrap_or_else(|| args.labels.join("classes.txt"));
@@ -639,7 +648,8 @@ pub fn pseudo_views(args: &PseudoViewsArgs) -> anyhow::Result<()> {
         .collect();
     anyhow::ensure!(!classes.is_empty(), "{} names no classes", classes_path.display());
     let view_model = match &args.view_detector {
-        Some(path) => Some(OnnxDetector::load(path, OnnxDetectorConfig::default())?),
+        // Views are cut to their points at the model's scale: never enlarged.
+        Some(path) => Some(OnnxDetector::load(path, OnnxDetectorConfig { scale_up: false, ..OnnxDetectorConfig::default() })?),
         None => None,
     };
     let class_index = |name: &str| classes.iter().position(|c| c == name);
@@ -676,7 +686,7 @@ pub fn pseudo_views(args: &PseudoViewsArgs) -> anyhow::Result<()> {
             None => &NoViewDetections,
         };
         let capture = CaptureViews::new(inner);
-        let config = rcv_config(None, folder.base_from_camera.as_ref())?;
+        let config = square_views(rcv_config(None, folder.base_from_camera.as_ref())?);
         let rcv = Rcv { image_detector: &boxes, view_detector: &capture, config };
         rcv.detect(&folder.frame, None)?;
         for (k, pair) in capture.take().iter().enumerate() {
@@ -726,7 +736,15 @@ pub fn eval_2d(args: &Eval2dArgs) -> anyhow::Result<()> {
         .filter(|l| !l.is_empty())
         .map(String::from)
         .collect();
-    let config = OnnxDetectorConfig { score_threshold: args.score_threshold, max_detections: 300, expected_classes: Some(classes.clone()), ..OnnxDetectorConfig::default() };
+    // Never enlarging is right for both kinds of data: camera frames are larger
+    // than the model's input, pseudo-views are cut at its scale.
+    let config = OnnxDetectorConfig {
+        score_threshold: args.score_threshold,
+        max_detections: 300,
+        expected_classes: Some(classes.clone()),
+        scale_up: false,
+        ..OnnxDetectorConfig::default()
+    };
     let detector = OnnxDetector::load(&args.model, config)?;
     let image_dir = args.dataset.join("images").join(&args.split);
     let mut images: Vec<PathBuf> = std::fs::read_dir(&image_dir)
@@ -918,6 +936,7 @@ mod tests {
             out: out.path().to_path_buf(),
         };
         sim_dataset(&args).expect("writes");
+        let mut counts = BTreeMap::new();
         for (kind, min_images) in [("camera", 1), ("pseudo_view", 2)] {
             let root = out.path().join(kind);
             assert!(root.join("data.yaml").is_file() && root.join("classes.txt").is_file(), "{kind}");
@@ -939,8 +958,15 @@ mod tests {
                 assert_eq!(coco["images"].as_array().map(Vec::len), Some(images.len()));
                 assert_eq!(coco["annotations"].as_array().map(Vec::len), Some(lines));
                 assert_eq!(coco["categories"].as_array().map(Vec::len), Some(22));
+                let (all_images, all_lines) = counts.entry(kind).or_insert((0, 0));
+                *all_images += images.len();
+                *all_lines += lines;
             }
         }
+        // Every labelled object is refined for at least one step past step 0,
+        // each step a front and a side view, all of them captured (RCV batches
+        // the views of all objects of a step together).
+        assert!(counts["pseudo_view"].0 >= 4 * counts["camera"].1, "{counts:?}");
     }
 
     #[test]

@@ -98,6 +98,10 @@ pub fn rcv_config(file: Option<&Path>, base_from_camera: Option<&Isometry3<f64>>
     if config.gravity_in_camera.is_none() {
         config.gravity_in_camera = base_from_camera.map(|pose| pose.rotation.inverse() * -Vector3::z());
     }
+    // The thread count the models run with is RCV's too (the file's when unset).
+    if std::env::var_os("HANDOVER_DETECTOR_THREADS").is_some() {
+        config.threads = crate::robot::perception::detector_threads()?;
+    }
     Ok(config)
 }
 

@@ -92,9 +92,10 @@ pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<Cam
     load_models_with_threads(camera_model, view_model, detector_threads()?)
 }
 
-/// ONNX Runtime intra-op threads per model: `HANDOVER_DETECTOR_THREADS`, else 1
-/// (the other cores stay free for the controller and the service; see
-/// `handover bench detect --threads` for what more threads buy).
+/// ONNX Runtime intra-op threads per model, and RCV's threads for its geometry
+/// (`RcvConfig::threads`): `HANDOVER_DETECTOR_THREADS`, else 1 (the other
+/// cores stay free for the controller and the service; see `handover bench
+/// detect --threads` for what more threads buy).
 pub fn detector_threads() -> anyhow::Result<usize> {
     parse_detector_threads(std::env::var("HANDOVER_DETECTOR_THREADS").ok().as_deref())
 }
