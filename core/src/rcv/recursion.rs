@@ -179,7 +179,7 @@ enum Stage {
     /// Step 0 of one frustum (camera axes); its views may show several objects of the class.
     Frustum { points: Vec<ColoredPoint> },
     /// Steps 1.. of one object of a frustum; `steps` is the number already run.
-    Refining { track: Track, steps: usize },
+    Refining { track: Box<Track>, steps: usize },
 }
 
 /// A hypothesis and where its result goes.
@@ -199,9 +199,15 @@ struct Rendered<'a> {
     side: PseudoView,
 }
 
+/// A hypothesis with its next views rendered, or its result.
+enum Rendering<'a> {
+    Views(Rendered<'a>),
+    Done((usize, usize), Detection3d),
+}
+
 /// What one step of a hypothesis leads to.
 enum Outcome<'a> {
-    Done((usize, usize), Detection3d),
+    Done((usize, usize), Box<Detection3d>),
     Next(Hypothesis<'a>),
 }
 
@@ -308,8 +314,8 @@ impl Rcv<'_> {
             let mut rendered = Vec::with_capacity(steps.len());
             for step in steps {
                 match step {
-                    Ok(r) => rendered.push(r),
-                    Err((key, result)) => done.push((key, result)),
+                    Rendering::Views(r) => rendered.push(r),
+                    Rendering::Done(key, result) => done.push((key, result)),
                 }
             }
             if rendered.is_empty() {
@@ -329,7 +335,7 @@ impl Rcv<'_> {
             });
             for outcome in outcomes.into_iter().flatten() {
                 match outcome {
-                    Outcome::Done(key, result) => done.push((key, result)),
+                    Outcome::Done(key, result) => done.push((key, *result)),
                     Outcome::Next(next) => active.push(next),
                 }
             }
@@ -340,13 +346,12 @@ impl Rcv<'_> {
 
     /// Chooses the next step's frame and renders its front and side
     /// pseudo-views (steps a-c), or ends the hypothesis (criterion 3, too few points).
-    #[allow(clippy::result_large_err)]
     fn render_step<'a>(
         &self,
         mut hypothesis: Hypothesis<'a>,
         footprint_per_m: f64,
         timings: &mut StageTimings,
-    ) -> Result<Rendered<'a>, ((usize, usize), Detection3d)> {
+    ) -> Rendering<'a> {
         let config = &self.config;
         let (key, detection) = (hypothesis.key, hypothesis.detection);
         let camera_from_next = match &mut hypothesis.stage {
@@ -357,11 +362,11 @@ impl Rcv<'_> {
             Stage::Refining { track, steps } => {
                 if *steps >= config.max_steps {
                     // Criterion 3: the step budget is a convergence criterion of the thesis (5.2.3).
-                    return Err((key, track_result(detection, track, true, None, *steps)));
+                    return Rendering::Done(key, track_result(detection, track, true, None, *steps));
                 }
                 if track.points.len() < config.min_points {
                     let reason = format!("only {} points left inside the box at step {steps}", track.points.len());
-                    return Err((key, track_result(detection, track, false, Some(reason), *steps)));
+                    return Rendering::Done(key, track_result(detection, track, false, Some(reason), *steps));
                 }
                 self.next_frame(track, timings)
             }
@@ -374,7 +379,7 @@ impl Rcv<'_> {
         let views = render_views(points, &camera_from_next, footprint_per_m, &config.pseudo_view);
         timings.pseudo_view_ms += ms_since(start);
         let Some([front, side]) = views else {
-            return Err((
+            return Rendering::Done(
                 key,
                 match hypothesis.stage {
                     Stage::Frustum { points } => {
@@ -384,9 +389,9 @@ impl Rcv<'_> {
                         track_result(detection, &track, false, Some(format!("no finite points at step {steps}")), steps)
                     }
                 },
-            ));
+            );
         };
-        Ok(Rendered { hypothesis, camera_from_next, front, side })
+        Rendering::Views(Rendered { hypothesis, camera_from_next, front, side })
     }
 
     /// Step a: projection axes from a track's points, expressed in its previous
@@ -454,7 +459,7 @@ impl Rcv<'_> {
         if front_found.is_empty() || side_found.is_empty() {
             let which = if front_found.is_empty() { "front" } else { "side" };
             let reason = format!("the {which} pseudo-view shows no {} at step 0", detection.class);
-            return vec![Outcome::Done(key, not_converged(detection, reason, coarse_or_empty(&points), 0, all_pixels(&points)))];
+            return vec![Outcome::Done(key, Box::new(not_converged(detection, reason, coarse_or_empty(&points), 0, all_pixels(&points))))];
         }
         let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
         for (i, f) in front_found.iter().enumerate() {
@@ -485,11 +490,11 @@ impl Rcv<'_> {
                 normals: None,
                 box_in_camera: Some(box_in_camera),
             };
-            next.push(Outcome::Next(Hypothesis { key: (key.0, next.len()), detection, stage: Stage::Refining { track, steps: 1 } }));
+            next.push(Outcome::Next(Hypothesis { key: (key.0, next.len()), detection, stage: Stage::Refining { track: Box::new(track), steps: 1 } }));
         }
         if next.is_empty() {
             let reason = format!("the front and side views show {} at different heights", detection.class);
-            next.push(Outcome::Done(key, not_converged(detection, reason, coarse_or_empty(&points), 0, all_pixels(&points))));
+            next.push(Outcome::Done(key, Box::new(not_converged(detection, reason, coarse_or_empty(&points), 0, all_pixels(&points)))));
         }
         next
     }
@@ -501,7 +506,7 @@ impl Rcv<'_> {
         &self,
         key: (usize, usize),
         detection: &'a Detection2d,
-        mut track: Track,
+        mut track: Box<Track>,
         mut steps: usize,
         camera_from_next: Isometry3<f64>,
         (front, front_all): (&PseudoView, &[Detection2d]),
@@ -525,7 +530,7 @@ impl Rcv<'_> {
         let (Some(front_det), Some(side_det)) = (pick(front, front_all), pick(side, side_all)) else {
             let which = if pick(front, front_all).is_none() { "front" } else { "side" };
             let reason = format!("the {which} pseudo-view shows no {} at step {steps}", detection.class);
-            return Outcome::Done(key, track_result(detection, &track, false, Some(reason), steps));
+            return Outcome::Done(key, Box::new(track_result(detection, &track, false, Some(reason), steps)));
         };
         // e-f. Cross-view box, segmentation.
         let start = Instant::now();
@@ -543,7 +548,7 @@ impl Rcv<'_> {
         track.box_in_camera = Some(box_in_camera);
         timings.boxes_ms += ms_since(start);
         if steps > 2 && (axes_turn < config.axis_tolerance_deg || box_change < config.box_tolerance_m) {
-            return Outcome::Done(key, track_result(detection, &track, true, None, steps));
+            return Outcome::Done(key, Box::new(track_result(detection, &track, true, None, steps)));
         }
         Outcome::Next(Hypothesis { key, detection, stage: Stage::Refining { track, steps } })
     }
