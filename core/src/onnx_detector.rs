@@ -736,10 +736,11 @@ impl OnnxDetector {
         (round_up(nw, self.input_size.0), round_up(nh, self.input_size.1))
     }
 
-    /// Runs one batch (at most the model's fixed batch size) through the session.
-    fn run_chunk(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
+    /// Runs one batch (at most the model's fixed batch size) through the
+    /// session on a `canvas` that holds every image ([`Self::canvas_for`]).
+    fn run_chunk(&self, images: &[DetectorImage<'_>], canvas: (u32, u32)) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
         let run_error = |message: String| OnnxError::Run { model: self.model_name.clone(), message };
-        let (w, h) = self.canvas_for(images);
+        let (w, h) = canvas;
         let batch = self.fixed_batch.unwrap_or(images.len()).max(images.len());
         let mut data = Vec::with_capacity(batch * 3 * w as usize * h as usize);
         let mut boxes = Vec::with_capacity(images.len());
@@ -783,7 +784,8 @@ impl OnnxDetector {
 
 impl Detector2d for OnnxDetector {
     fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
-        Ok(self.run_chunk(std::slice::from_ref(image))?.pop().unwrap_or_default())
+        let image = std::slice::from_ref(image);
+        Ok(self.run_chunk(image, self.canvas_for(image))?.pop().unwrap_or_default())
     }
 
     fn detect_batch(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, DetectorError> {
@@ -802,10 +804,10 @@ impl Detector2d for OnnxDetector {
         }
         let chunk = self.fixed_batch.unwrap_or(images.len()).max(1);
         let mut out = vec![Vec::new(); images.len()];
-        for (_, members) in groups {
+        for (canvas, members) in groups {
             for part in members.chunks(chunk) {
                 let batch: Vec<DetectorImage<'_>> = part.iter().map(|&i| images[i]).collect();
-                for (&i, found) in part.iter().zip(self.run_chunk(&batch)?) {
+                for (&i, found) in part.iter().zip(self.run_chunk(&batch, canvas)?) {
                     out[i] = found;
                 }
             }

@@ -1,7 +1,7 @@
 //! Fully oriented 3D boxes: the output of RCV (thesis 5.2) and the input of
 //! GoalGrasp (6.4).
 
-use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// A box with a centre, edge lengths and a rotation, all in one frame: a point
@@ -18,6 +18,11 @@ pub struct OrientedBox3 {
 }
 
 impl OrientedBox3 {
+    /// The box's own frame in the frame the box is expressed in (centre and rotation).
+    pub fn pose(&self) -> Isometry3<f64> {
+        Isometry3::from_parts(self.center.coords.into(), UnitQuaternion::from_rotation_matrix(&self.rotation))
+    }
+
     /// The eight corners, ordered by the signs of (x, y, z) in the box frame:
     /// index bit 0 is +x, bit 1 is +y, bit 2 is +z.
     pub fn corners(&self) -> [Point3<f64>; 8] {
@@ -75,6 +80,8 @@ mod tests {
         // 1.5 m along base y is 1.5 m along the box's own x, whose half-length is 1.
         assert!(!b.contains(&Point3::new(1.0, 1.5, 0.0)));
         assert!((b.volume() - 48.0).abs() < 1e-12);
+        // The pose maps the box's own corner (1, 2, 3) to the same place.
+        assert!((b.pose() * Point3::new(1.0, 2.0, 3.0) - c).norm() < 1e-12);
     }
 }
 

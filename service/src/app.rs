@@ -615,7 +615,7 @@ impl App {
     pub async fn resume(&self, who: &Principal) -> AppResult<RobotStatus> {
         who.require(&[Role::Caregiver, Role::Admin], "resume the robot")?;
         self.store.set_robot_stop(false, None, None).await?;
-        self.arm.stop_flag().set(false);
+        self.arm.stop_flag().resume();
         let status = self.status.update(|s| {
             s.stopped = false;
             s.stop_reason = None;

@@ -200,8 +200,7 @@ pub fn rest_on_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TableP
     if cos.abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return *bbox;
     }
-    let pose = nalgebra::Isometry3::from_parts(bbox.center.coords.into(), nalgebra::UnitQuaternion::from_rotation_matrix(&bbox.rotation));
-    let gap = table.lowest_height_of_box(&pose, &(bbox.size / 2.0));
+    let gap = table.lowest_height_of_box(&bbox.pose(), &(bbox.size / 2.0));
     if !(gap > 0.0 && gap < MAX_TABLE_GAP_M) {
         return *bbox;
     }

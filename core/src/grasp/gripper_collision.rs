@@ -276,11 +276,7 @@ impl CollisionWorld {
             obstacles.extend(shape.map(|o| ObstacleShape { palm_only, ..o }));
         }
         for (index, other) in others {
-            let pose = Isometry3::from_parts(
-                other.center.coords.into(),
-                nalgebra::UnitQuaternion::from_rotation_matrix(&other.rotation),
-            );
-            obstacles.push(cuboid_obstacle(Obstacle::Object(index), &pose, &(other.size / 2.0)));
+            obstacles.push(cuboid_obstacle(Obstacle::Object(index), &other.pose(), &(other.size / 2.0)));
         }
         CollisionWorld { config, table, obstacles }
     }

@@ -38,12 +38,10 @@ impl StopFlag {
     pub fn is_stopped(&self) -> bool {
         self.stopped.load(Ordering::SeqCst)
     }
-    /// Blocks or unblocks motion; unblocking forgets the reason.
-    pub fn set(&self, stopped: bool) {
-        if !stopped {
-            *self.reason.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = None;
-        }
-        self.stopped.store(stopped, Ordering::SeqCst);
+    /// Unblocks motion and forgets the reason.
+    pub fn resume(&self) {
+        *self.reason.lock().unwrap_or_else(std::sync::PoisonError::into_inner) = None;
+        self.stopped.store(false, Ordering::SeqCst);
     }
     /// Blocks motion, recording why first.
     pub fn stop_because(&self, reason: &str) {
@@ -252,7 +250,7 @@ mod tests {
         flag.stop_because("too close");
         assert!(flag.is_stopped());
         assert_eq!(flag.reason().as_deref(), Some("too close"));
-        flag.set(false);
+        flag.resume();
         assert!(!flag.is_stopped() && flag.reason().is_none(), "resuming forgets the reason");
         // Whoever sees the flag raised also sees the reason (it is written first).
         let flag = Arc::new(StopFlag::default());
