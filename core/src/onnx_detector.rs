@@ -34,8 +34,12 @@
 //!
 //! # Performance
 //!
-//! One session per model, created once and reused; `ort`'s `Session::run` needs
-//! `&mut`, so the session sits behind a `Mutex` (calls from several threads queue).
+//! Sessions are created once per model and reused; `ort`'s `Session::run` needs
+//! `&mut`, so each session sits behind a `Mutex`. A model may hold several
+//! sessions ([`OnnxDetectorConfig::sessions`]): a batch is then split between
+//! them and the parts run side by side, one thread each, which uses the cores
+//! far better than ONNX Runtime's intra-op threads on RCV's small views (the
+//! two pseudo-views of one target run at once, a full scene's batch in halves).
 //! Intra-op threads default to 1 ([`OnnxDetectorConfig::intra_threads`]).
 
 use crate::detector2d::{Detection2d, Detector2d, DetectorError, DetectorImage};
@@ -147,6 +151,14 @@ pub struct OnnxDetectorConfig {
     pub expected_classes: Option<Vec<String>>,
     /// ONNX Runtime intra-op threads (0 lets ONNX Runtime choose).
     pub intra_threads: usize,
+    /// Whether ONNX Runtime's intra-op threads spin while waiting for work.
+    /// Off by default: spinning threads would take the cores from RCV's
+    /// geometry and from the other model's sessions between runs.
+    pub intra_op_spinning: bool,
+    /// Sessions of the model (at least 1), each used by one thread at a time:
+    /// [`Detector2d::detect_batch`] splits a batch of several images between
+    /// them and runs the parts side by side.
+    pub sessions: usize,
     /// For a model whose input height and width are dynamic: letterbox onto the
     /// smallest canvas that holds the scaled image, each side rounded up to this
     /// multiple (a YOLO network's stride, 32), instead of the full input size.
@@ -171,6 +183,8 @@ impl Default for OnnxDetectorConfig {
             input_size: None,
             expected_classes: None,
             intra_threads: 1,
+            intra_op_spinning: false,
+            sessions: 1,
             canvas_multiple: Some(32),
             scale_up: true,
         }
@@ -564,7 +578,8 @@ pub fn ort_environment(library: Option<&Path>) -> Result<Environment, OnnxError>
 
 /// A YOLOv5 or YOLOv8 ONNX export as a [`Detector2d`].
 pub struct OnnxDetector {
-    session: Mutex<Session>,
+    /// At least one; see [`OnnxDetectorConfig::sessions`].
+    sessions: Vec<Mutex<Session>>,
     model_name: String,
     input_name: String,
     input_size: (u32, u32),
@@ -620,11 +635,20 @@ impl OnnxDetector {
         }
         let env = ort_environment(config.library.as_deref())?;
         let invalid = |message: String| OnnxError::ModelInvalid { path: model.to_path_buf(), message };
-        let mut builder = Session::builder(&env).map_err(|e| invalid(e.to_string()))?;
-        if config.intra_threads > 0 {
-            builder = builder.with_intra_threads(config.intra_threads).map_err(|e| invalid(e.to_string()))?;
+        if config.sessions == 0 {
+            return Err(invalid("the configuration asks for 0 sessions; at least 1 is needed".into()));
         }
-        let session = builder.commit_from_file(model).map_err(|e| invalid(format!("not a loadable ONNX model: {e}")))?;
+        let open_session = || -> Result<Session, OnnxError> {
+            let mut builder = Session::builder(&env).map_err(|e| invalid(e.to_string()))?;
+            if config.intra_threads > 0 {
+                builder = builder.with_intra_threads(config.intra_threads).map_err(|e| invalid(e.to_string()))?;
+            }
+            if config.intra_threads != 1 {
+                builder = builder.with_intra_op_spinning(config.intra_op_spinning).map_err(|e| invalid(e.to_string()))?;
+            }
+            builder.commit_from_file(model).map_err(|e| invalid(format!("not a loadable ONNX model: {e}")))
+        };
+        let session = open_session()?;
 
         // Input: one float tensor [B, 3, H, W].
         let [input] = session.inputs() else {
@@ -666,7 +690,11 @@ impl OnnxDetector {
         }
         let fixed_batch = (input_dims[0] > 0).then_some(input_dims[0] as usize);
         let dynamic_size = input_dims[2] < 0 && input_dims[3] < 0;
-        Ok(OnnxDetector { session: Mutex::new(session), model_name, input_name, input_size, fixed_batch, dynamic_size, classes, config })
+        let mut sessions = vec![Mutex::new(session)];
+        for _ in 1..config.sessions {
+            sessions.push(Mutex::new(open_session()?));
+        }
+        Ok(OnnxDetector { sessions, model_name, input_name, input_size, fixed_batch, dynamic_size, classes, config })
     }
 
     /// Chooses and checks the class list (see the module documentation).
@@ -738,7 +766,7 @@ impl OnnxDetector {
 
     /// Runs one batch (at most the model's fixed batch size) through the
     /// session on a `canvas` that holds every image ([`Self::canvas_for`]).
-    fn run_chunk(&self, images: &[DetectorImage<'_>], canvas: (u32, u32)) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
+    fn run_chunk(&self, images: &[DetectorImage<'_>], canvas: (u32, u32), preferred_session: usize) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
         let run_error = |message: String| OnnxError::Run { model: self.model_name.clone(), message };
         let (w, h) = canvas;
         let batch = self.fixed_batch.unwrap_or(images.len()).max(images.len());
@@ -751,7 +779,7 @@ impl OnnxDetector {
         data.resize(batch * 3 * w as usize * h as usize, 114.0 / 255.0);
         let tensor = Tensor::from_array(([batch, 3, h as usize, w as usize], data)).map_err(|e| run_error(e.to_string()))?;
         let (shape, values) = {
-            let mut session = self.session.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+            let mut session = self.lock_session(preferred_session);
             let outputs = session.run(ort::inputs![self.input_name.as_str() => tensor]).map_err(|e| run_error(e.to_string()))?;
             let (shape, values) = outputs[0].try_extract_tensor::<f32>().map_err(|e| run_error(e.to_string()))?;
             (shape.iter().copied().collect::<Vec<i64>>(), values.to_vec())
@@ -782,10 +810,52 @@ impl OnnxDetector {
     }
 }
 
+impl OnnxDetector {
+    /// How many sessions of the model run side by side ([`OnnxDetectorConfig::sessions`]).
+    pub fn session_count(&self) -> usize {
+        self.sessions.len()
+    }
+
+    /// The `preferred` session if it is free, else any free one, else waits for `preferred`.
+    fn lock_session(&self, preferred: usize) -> std::sync::MutexGuard<'_, Session> {
+        let preferred = preferred % self.sessions.len();
+        let order = (0..self.sessions.len()).map(|k| (preferred + k) % self.sessions.len());
+        for index in order {
+            if let Ok(session) = self.sessions[index].try_lock() {
+                return session;
+            }
+        }
+        self.sessions[preferred].lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+/// Splits a batch's canvas groups into runs of at most `chunk` images for
+/// `workers` sessions, each group into up to `workers` parts, and gives each
+/// run to the worker with the least work so far (pixels), largest runs first.
+fn plan_runs(groups: Vec<((u32, u32), Vec<usize>)>, workers: usize, chunk: usize) -> Vec<Vec<((u32, u32), Vec<usize>)>> {
+    let workers = workers.max(1);
+    let mut runs: Vec<((u32, u32), Vec<usize>)> = Vec::new();
+    for (canvas, members) in groups {
+        let per_run = members.len().div_ceil(workers).clamp(1, chunk.max(1));
+        runs.extend(members.chunks(per_run).map(|part| (canvas, part.to_vec())));
+    }
+    let work = |(canvas, members): &((u32, u32), Vec<usize>)| u64::from(canvas.0) * u64::from(canvas.1) * members.len() as u64;
+    runs.sort_by_key(|run| std::cmp::Reverse(work(run)));
+    let mut plan = vec![Vec::new(); workers];
+    let mut load = vec![0u64; workers];
+    for run in runs {
+        let least = (0..workers).min_by_key(|&w| load[w]).unwrap_or(0);
+        load[least] += work(&run);
+        plan[least].push(run);
+    }
+    plan.retain(|runs| !runs.is_empty());
+    plan
+}
+
 impl Detector2d for OnnxDetector {
     fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
         let image = std::slice::from_ref(image);
-        Ok(self.run_chunk(image, self.canvas_for(image))?.pop().unwrap_or_default())
+        Ok(self.run_chunk(image, self.canvas_for(image), 0)?.pop().unwrap_or_default())
     }
 
     fn detect_batch(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, DetectorError> {
@@ -803,13 +873,29 @@ impl Detector2d for OnnxDetector {
             }
         }
         let chunk = self.fixed_batch.unwrap_or(images.len()).max(1);
+        let plan = plan_runs(groups, self.sessions.len().min(images.len()), chunk);
+        let run_worker = &|worker: usize, runs: &[((u32, u32), Vec<usize>)]| -> Result<Vec<(usize, Vec<Detection2d>)>, OnnxError> {
+            let mut found = Vec::new();
+            for (canvas, members) in runs {
+                let batch: Vec<DetectorImage<'_>> = members.iter().map(|&i| images[i]).collect();
+                found.extend(members.iter().copied().zip(self.run_chunk(&batch, *canvas, worker)?));
+            }
+            Ok(found)
+        };
+        let results: Vec<Result<Vec<(usize, Vec<Detection2d>)>, OnnxError>> = match plan.as_slice() {
+            [only] => vec![run_worker(0, only)],
+            [first, others @ ..] => std::thread::scope(|scope| {
+                let handles: Vec<_> = others.iter().enumerate().map(|(k, runs)| scope.spawn(move || run_worker(k + 1, runs))).collect();
+                let mut results = vec![run_worker(0, first)];
+                results.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))));
+                results
+            }),
+            [] => Vec::new(),
+        };
         let mut out = vec![Vec::new(); images.len()];
-        for (canvas, members) in groups {
-            for part in members.chunks(chunk) {
-                let batch: Vec<DetectorImage<'_>> = part.iter().map(|&i| images[i]).collect();
-                for (&i, found) in part.iter().zip(self.run_chunk(&batch, canvas)?) {
-                    out[i] = found;
-                }
+        for result in results {
+            for (i, found) in result? {
+                out[i] = found;
             }
         }
         Ok(out)
@@ -853,8 +939,20 @@ impl CameraAndViewDetectors {
     /// detection's class. The pseudo-view model never enlarges its images
     /// ([`OnnxDetectorConfig::scale_up`]).
     pub fn load(camera: &Path, view: &Path, config: &OnnxDetectorConfig) -> Result<CameraAndViewDetectors, OnnxError> {
-        let view_config = OnnxDetectorConfig { scale_up: false, ..config.clone() };
-        let pair = CameraAndViewDetectors { camera: shared_detector(camera, config)?, view: shared_detector(view, &view_config)? };
+        Self::load_each(camera, config, view, config)
+    }
+
+    /// [`Self::load`] with a configuration for each model (threads and
+    /// sessions differ: the camera model runs one frame, the view model
+    /// batches of views); the view model's `scale_up` is always `false`.
+    pub fn load_each(
+        camera: &Path,
+        camera_config: &OnnxDetectorConfig,
+        view: &Path,
+        view_config: &OnnxDetectorConfig,
+    ) -> Result<CameraAndViewDetectors, OnnxError> {
+        let view_config = OnnxDetectorConfig { scale_up: false, ..view_config.clone() };
+        let pair = CameraAndViewDetectors { camera: shared_detector(camera, camera_config)?, view: shared_detector(view, &view_config)? };
         if pair.camera.classes() != pair.view.classes() {
             return Err(OnnxError::Classes {
                 model: pair.view.name(),
@@ -900,6 +998,30 @@ mod tests {
 
     fn det(class: &str, score: f64, x: f64) -> Detection2d {
         Detection2d { class: class.into(), score, bbox: BoundingBox2d { x_min: x, y_min: 0.0, x_max: x + 10.0, y_max: 10.0 } }
+    }
+
+    #[test]
+    fn a_batch_is_planned_as_balanced_runs_that_hold_every_image_once() {
+        // Ten 64x64 views and three 128x64 ones for two sessions, runs of at most 4.
+        let groups = vec![((64, 64), (0..10).collect::<Vec<usize>>()), ((128, 64), vec![10, 11, 12])];
+        let plan = plan_runs(groups.clone(), 2, 4);
+        assert_eq!(plan.len(), 2);
+        let mut seen: Vec<usize> = plan.iter().flatten().flat_map(|(_, members)| members.clone()).collect();
+        seen.sort_unstable();
+        assert_eq!(seen, (0..13).collect::<Vec<usize>>());
+        for (canvas, members) in plan.iter().flatten() {
+            assert!(members.len() <= 4, "a run of {} exceeds the batch limit", members.len());
+            let group = groups.iter().find(|(c, _)| c == canvas).expect("canvas of the batch");
+            assert!(members.iter().all(|m| group.1.contains(m)), "a run mixes canvases");
+        }
+        // 10 x 4096 + 3 x 8192 pixels = 65536, so each session gets exactly half.
+        let pixels: Vec<u64> =
+            plan.iter().map(|runs| runs.iter().map(|((w, h), m)| u64::from(*w) * u64::from(*h) * m.len() as u64).sum()).collect();
+        assert_eq!(pixels, vec![32768, 32768]);
+        // One session: the groups in runs of the batch limit, in order.
+        assert_eq!(plan_runs(vec![((64, 64), vec![0, 1, 2])], 1, 2), vec![vec![((64, 64), vec![0, 1]), ((64, 64), vec![2])]]);
+        // More sessions than images leaves the spare ones idle.
+        assert_eq!(plan_runs(vec![((64, 64), vec![0])], 3, 8).len(), 1);
     }
 
     #[test]

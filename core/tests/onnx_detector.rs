@@ -276,3 +276,39 @@ fn without_scale_up_a_small_image_keeps_its_size() {
     // A larger image is still scaled down to fit.
     assert_eq!(keeping.canvas_for(&[DetectorImage::plain(&white(128, 64))]), (64, 32));
 }
+
+#[test]
+fn a_batch_split_between_sessions_gives_every_image_what_it_gets_alone() {
+    // Several sessions run parts of one batch side by side; each image must
+    // still get its own detections, in order, whatever the part it fell in.
+    require_runtime();
+    let one = load("yolov8_constant.onnx");
+    let three = OnnxDetector::load(&data("yolov8_constant.onnx"), OnnxDetectorConfig { sessions: 3, ..OnnxDetectorConfig::default() })
+        .expect("loads with three sessions");
+    assert_eq!((one.session_count(), three.session_count()), (1, 3));
+    let (wide, tall, square, black) = (white(128, 64), white(16, 64), white(64, 64), RgbImage::new(64, 64));
+    let images: Vec<DetectorImage<'_>> =
+        [&wide, &square, &black, &tall, &square, &wide, &black, &square].iter().map(|image| DetectorImage::plain(image)).collect();
+    let alone: Vec<Vec<Detection2d>> = images.iter().map(|image| one.detect(image).expect("runs")).collect();
+    assert_eq!(three.detect_batch(&images).expect("runs"), alone);
+    assert_eq!(one.detect_batch(&images).expect("runs"), alone);
+    assert!(alone[2].is_empty() && !alone[1].is_empty(), "black images find nothing, white ones the constant boxes");
+    // A fixed-batch model splits into runs of its batch size between sessions too.
+    let fixed = OnnxDetector::load(&data("yolov5_constant.onnx"), OnnxDetectorConfig { sessions: 2, ..OnnxDetectorConfig::default() })
+        .expect("loads");
+    let squares = [DetectorImage::plain(&square), DetectorImage::plain(&black), DetectorImage::plain(&square)];
+    let out = fixed.detect_batch(&squares).expect("runs");
+    assert_eq!(summary(&out[0]), expected());
+    assert!(out[1].is_empty());
+    assert_eq!(summary(&out[2]), expected());
+    // Used from more threads than it has sessions, calls queue.
+    std::thread::scope(|s| {
+        let handles: Vec<_> = (0..4).map(|_| s.spawn(|| three.detect_batch(&images).expect("runs"))).collect();
+        for h in handles {
+            assert_eq!(h.join().expect("thread"), alone);
+        }
+    });
+    // Zero sessions is an error, not a detector that cannot run.
+    let e = load_err("yolov8_constant.onnx", OnnxDetectorConfig { sessions: 0, ..OnnxDetectorConfig::default() });
+    assert!(e.to_string().contains("sessions"), "{e}");
+}

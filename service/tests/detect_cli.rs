@@ -80,7 +80,7 @@ fn detect_runs_the_shipped_models_by_default_and_names_a_missing_one() {
     let out = dir.path().join("boxes.json");
     ok(&handover(&["detect", "--frame", s, "--target", "large_cylinder", "--out", out.to_str().expect("utf-8")]));
     let boxes: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).expect("read")).expect("json");
-    assert_eq!(boxes["detector"], "camera.onnx + pseudo_view.onnx", "{boxes}");
+    assert_eq!(boxes["detector"], "camera.int8.onnx + pseudo_view.int8.onnx", "{boxes}");
     let found = boxes["detections"].as_array().expect("detections");
     assert!(found.iter().all(|d| d["class"] == "large_cylinder"), "{boxes}");
 

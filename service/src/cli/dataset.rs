@@ -982,8 +982,8 @@ mod tests {
         let generated = generate(&request).expect("scene");
         let rendered = render(&generated.scene, &RenderOptions { seed: 4, ..RenderOptions::default() });
         write_scene_folder(dir.path(), &generated.scene, &rendered).expect("writes");
-        let loaded = load_frame(dir.path(), DetectorChoice::Onnx).expect("models/camera.onnx and models/pseudo_view.onnx load");
-        assert_eq!(loaded.detector.name(), "camera.onnx + pseudo_view.onnx");
+        let loaded = load_frame(dir.path(), DetectorChoice::Onnx).expect("the shipped models load");
+        assert_eq!(loaded.detector.name(), "camera.int8.onnx + pseudo_view.int8.onnx");
         let config = rcv_config(None, loaded.base_from_camera.as_ref()).expect("config");
         let rcv = Rcv { image_detector: loaded.detector.as_ref(), view_detector: loaded.detector.as_ref(), config };
         let out = rcv.detect(&loaded.frame, None).expect("runs");

@@ -87,19 +87,24 @@ pub fn load_frame(dir: &Path, choice: DetectorChoice) -> anyhow::Result<LoadedFr
 }
 
 /// RCV's configuration: defaults, a JSON file over them, and gravity from the camera pose.
+/// The geometry's threads are `HANDOVER_DETECTOR_THREADS` when set, else the
+/// file's `threads` when it has one, else the models' default thread count
+/// ([`crate::robot::perception::detector_threads`]).
 pub fn rcv_config(file: Option<&Path>, base_from_camera: Option<&Isometry3<f64>>) -> anyhow::Result<RcvConfig> {
-    let mut config = match file {
+    let (mut config, file_sets_threads) = match file {
         Some(path) => {
             let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("{}: not a valid RCV configuration", path.display()))?
+            let value: serde_json::Value = serde_json::from_str(&text).with_context(|| format!("{}: not valid JSON", path.display()))?;
+            let sets_threads = value.get("threads").is_some();
+            let config: RcvConfig = serde_json::from_value(value).with_context(|| format!("{}: not a valid RCV configuration", path.display()))?;
+            (config, sets_threads)
         }
-        None => RcvConfig::default(),
+        None => (RcvConfig::default(), false),
     };
     if config.gravity_in_camera.is_none() {
         config.gravity_in_camera = base_from_camera.map(|pose| pose.rotation.inverse() * -Vector3::z());
     }
-    // The thread count the models run with is RCV's too (the file's when unset).
-    if std::env::var_os("HANDOVER_DETECTOR_THREADS").is_some() {
+    if std::env::var_os("HANDOVER_DETECTOR_THREADS").is_some() || !file_sets_threads {
         config.threads = crate::robot::perception::detector_threads()?;
     }
     Ok(config)

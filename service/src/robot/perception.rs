@@ -73,7 +73,9 @@ impl Perception for SimPerception {
 }
 
 /// The trained models' files: `HANDOVER_CAMERA_MODEL` and `HANDOVER_VIEW_MODEL`,
-/// else `models/camera.onnx` and `models/pseudo_view.onnx`. A relative path is taken
+/// else the shipped 8-bit models `models/camera.int8.onnx` and
+/// `models/pseudo_view.int8.onnx` (quantized from `camera.onnx` and
+/// `pseudo_view.onnx`, which stay beside them; see `models/README.md`). A relative path is taken
 /// from the current directory, else from the workspace root (a run from a checkout).
 pub fn model_paths() -> (PathBuf, PathBuf) {
     let model = |var: &str, default: &str| -> PathBuf {
@@ -81,7 +83,7 @@ pub fn model_paths() -> (PathBuf, PathBuf) {
         let in_workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join(&path);
         if path.is_relative() && !path.exists() && in_workspace.exists() { in_workspace } else { path }
     };
-    (model("HANDOVER_CAMERA_MODEL", "models/camera.onnx"), model("HANDOVER_VIEW_MODEL", "models/pseudo_view.onnx"))
+    (model("HANDOVER_CAMERA_MODEL", "models/camera.int8.onnx"), model("HANDOVER_VIEW_MODEL", "models/pseudo_view.int8.onnx"))
 }
 
 /// The camera-image and pseudo-view models, as RCV runs them. RCV filters camera
@@ -92,17 +94,23 @@ pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<Cam
     load_models_with_threads(camera_model, view_model, detector_threads()?)
 }
 
-/// ONNX Runtime intra-op threads per model, and RCV's threads for its geometry
-/// (`RcvConfig::threads`): `HANDOVER_DETECTOR_THREADS`, else 1 (the other
-/// cores stay free for the controller and the service; see `handover bench
-/// detect --threads` for what more threads buy).
+/// Threads for RCV: sessions per ONNX model, each on one thread, and RCV's
+/// threads for its geometry (`RcvConfig::threads`). `HANDOVER_DETECTOR_THREADS`,
+/// else the machine's cores up to [`DEFAULT_MAX_DETECTOR_THREADS`]. RCV runs
+/// once per task, before the arm moves, so it may use every core; `handover
+/// bench detect --threads` shows what each count buys.
 pub fn detector_threads() -> anyhow::Result<usize> {
-    parse_detector_threads(std::env::var("HANDOVER_DETECTOR_THREADS").ok().as_deref())
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    parse_detector_threads(std::env::var("HANDOVER_DETECTOR_THREADS").ok().as_deref(), cores)
 }
 
-fn parse_detector_threads(value: Option<&str>) -> anyhow::Result<usize> {
+/// The most threads RCV takes by default: a full scene's batch of about 16
+/// small views gains little from more.
+pub const DEFAULT_MAX_DETECTOR_THREADS: usize = 4;
+
+fn parse_detector_threads(value: Option<&str>, cores: usize) -> anyhow::Result<usize> {
     match value {
-        None => Ok(1),
+        None => Ok(cores.clamp(1, DEFAULT_MAX_DETECTOR_THREADS)),
         Some(text) => match text.trim().parse::<usize>() {
             Ok(n) if (1..=64).contains(&n) => Ok(n),
             _ => anyhow::bail!("HANDOVER_DETECTOR_THREADS must be a whole number of threads from 1 to 64, not {text:?}"),
@@ -112,8 +120,14 @@ fn parse_detector_threads(value: Option<&str>) -> anyhow::Result<usize> {
 
 /// [`load_models`] with an explicit number of ONNX Runtime threads per model.
 pub fn load_models_with_threads(camera_model: &Path, view_model: &Path, threads: usize) -> anyhow::Result<CameraAndViewDetectors> {
-    let onnx = OnnxDetectorConfig { score_threshold: 0.1, intra_threads: threads, ..OnnxDetectorConfig::default() };
-    CameraAndViewDetectors::load(camera_model, view_model, &onnx)
+    // The camera model runs one frame at a time: on `threads` intra-op threads.
+    // The view model runs batches of small views: one session per thread, one
+    // intra-op thread each, a batch split between them; that keeps the cores
+    // busier than ONNX Runtime's own threads on such small images.
+    let base = OnnxDetectorConfig { score_threshold: 0.1, ..OnnxDetectorConfig::default() };
+    let camera = OnnxDetectorConfig { intra_threads: threads, sessions: 1, ..base.clone() };
+    let view = OnnxDetectorConfig { intra_threads: 1, sessions: threads, ..base };
+    CameraAndViewDetectors::load_each(camera_model, &camera, view_model, &view)
         .with_context(|| format!("loading the detectors {} and {}", camera_model.display(), view_model.display()))
 }
 
@@ -152,11 +166,14 @@ mod tests {
     use robot_io::sim::scene_generator::{SceneRequest, generate};
 
     #[test]
-    fn detector_threads_default_to_one_and_reject_nonsense() {
-        assert_eq!(parse_detector_threads(None).expect("default"), 1);
-        assert_eq!(parse_detector_threads(Some(" 2 ")).expect("two"), 2);
+    fn detector_threads_default_to_the_cores_up_to_four_and_reject_nonsense() {
+        assert_eq!(parse_detector_threads(None, 2).expect("default"), 2);
+        assert_eq!(parse_detector_threads(None, 1).expect("default"), 1);
+        assert_eq!(parse_detector_threads(None, 16).expect("default"), DEFAULT_MAX_DETECTOR_THREADS);
+        assert_eq!(parse_detector_threads(Some(" 2 "), 16).expect("two"), 2);
+        assert_eq!(parse_detector_threads(Some("8"), 2).expect("more than the cores, if asked"), 8);
         for bad in ["0", "-1", "two", "65", ""] {
-            let e = parse_detector_threads(Some(bad)).expect_err(bad).to_string();
+            let e = parse_detector_threads(Some(bad), 2).expect_err(bad).to_string();
             assert!(e.contains("HANDOVER_DETECTOR_THREADS") && e.contains("1 to 64"), "{e}");
         }
     }
@@ -173,5 +190,36 @@ mod tests {
         let missing = SimPerception::with_models(SimCell::new(generate(&request).expect("scene").scene, 4), Path::new("nowhere.onnx"), &view, RcvConfig::default());
         let message = format!("{:#}", missing.err().expect("a missing model is an error"));
         assert!(message.contains("nowhere.onnx"), "{message}");
+    }
+
+    #[test]
+    fn the_shipped_8_bit_models_find_what_their_float_originals_find() {
+        // The defaults are quantized copies (scripts/quantize_detectors.py); on
+        // simulated frames from seeds that neither saw (calibration used
+        // 20000-20059), their confident detections must match the float
+        // models' in class and place.
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
+        let float = load_models_with_threads(&root.join("camera.onnx"), &root.join("pseudo_view.onnx"), 1).expect("float models load");
+        let (camera, view) = model_paths();
+        assert!(camera.ends_with("camera.int8.onnx") && view.ends_with("pseudo_view.int8.onnx"), "{camera:?} {view:?}");
+        let int8 = load_models_with_threads(&camera, &view, 1).expect("8-bit models load");
+        assert_eq!(float.camera.classes(), int8.camera.classes());
+        let (mut confident, mut matched) = (0, 0);
+        for seed in 0..4 {
+            let request = SceneRequest::new(90_000 + seed, 6);
+            let cell = SimCell::new(generate(&request).expect("scene").scene, 4);
+            let frame = cell.render_now().frame;
+            let image = handover_core::detector2d::DetectorImage::plain(&frame.color);
+            let from_float = float.camera.detect(&image).expect("runs");
+            let from_int8 = int8.camera.detect(&image).expect("runs");
+            for d in from_float.iter().filter(|d| d.score > 0.5) {
+                confident += 1;
+                if from_int8.iter().any(|q| q.class == d.class && q.bbox.iou(&d.bbox) > 0.8) {
+                    matched += 1;
+                }
+            }
+        }
+        assert!(confident >= 12, "the float model is confident about only {confident} objects");
+        assert!(matched as f64 >= 0.9 * confident as f64, "the 8-bit model matches {matched} of {confident} confident detections");
     }
 }
