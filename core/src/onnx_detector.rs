@@ -939,20 +939,8 @@ impl CameraAndViewDetectors {
     /// detection's class. The pseudo-view model never enlarges its images
     /// ([`OnnxDetectorConfig::scale_up`]).
     pub fn load(camera: &Path, view: &Path, config: &OnnxDetectorConfig) -> Result<CameraAndViewDetectors, OnnxError> {
-        Self::load_each(camera, config, view, config)
-    }
-
-    /// [`Self::load`] with a configuration for each model (threads and
-    /// sessions differ: the camera model runs one frame, the view model
-    /// batches of views); the view model's `scale_up` is always `false`.
-    pub fn load_each(
-        camera: &Path,
-        camera_config: &OnnxDetectorConfig,
-        view: &Path,
-        view_config: &OnnxDetectorConfig,
-    ) -> Result<CameraAndViewDetectors, OnnxError> {
-        let view_config = OnnxDetectorConfig { scale_up: false, ..view_config.clone() };
-        let pair = CameraAndViewDetectors { camera: shared_detector(camera, camera_config)?, view: shared_detector(view, &view_config)? };
+        let view_config = OnnxDetectorConfig { scale_up: false, ..config.clone() };
+        let pair = CameraAndViewDetectors { camera: shared_detector(camera, config)?, view: shared_detector(view, &view_config)? };
         if pair.camera.classes() != pair.view.classes() {
             return Err(OnnxError::Classes {
                 model: pair.view.name(),

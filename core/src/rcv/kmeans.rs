@@ -65,6 +65,19 @@ pub fn cluster_directions(
     iterations: usize,
     seed: u64,
 ) -> Vec<DirectionCluster> {
+    cluster_directions_on_threads(normals, k, iterations, seed, 1)
+}
+
+/// [`cluster_directions`] with the restarts shared among `threads` threads
+/// (the calling one included): every restart is seeded first, in order from
+/// the one generator, so the clusters are the same for any thread count.
+pub fn cluster_directions_on_threads(
+    normals: &[Vector3<f64>],
+    k: usize,
+    iterations: usize,
+    seed: u64,
+    threads: usize,
+) -> Vec<DirectionCluster> {
     let units: Vec<Vector3<f64>> = normals
         .iter()
         .filter_map(|n| {
@@ -78,16 +91,44 @@ pub fn cluster_directions(
 
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut best: Option<(f64, Vec<Vector3<f64>>, Vec<usize>)> = None;
-    let mut assignment = vec![0usize; units.len()];
     let mut scratch = vec![0.0f64; units.len()];
-    for _ in 0..RESTARTS {
-        let mut centres = seed_plus_plus(&units, k, &mut rng, &mut scratch);
-        let cost = lloyd(&units, &mut centres, &mut assignment, iterations);
-        if best.as_ref().is_none_or(|(c, _, _)| cost < *c) {
-            best = Some((cost, centres, assignment.clone()));
+    // Keeps the first run of least cost; a run of zero cost cannot be beaten.
+    let mut consider = |run: (f64, Vec<Vector3<f64>>, Vec<usize>)| -> bool {
+        let perfect = run.0 <= 0.0;
+        if best.as_ref().is_none_or(|(c, _, _)| run.0 < *c) {
+            best = Some(run);
         }
-        if cost <= 0.0 {
-            break;
+        perfect
+    };
+    let run_from = |mut centres: Vec<Vector3<f64>>| {
+        let mut assignment = vec![0usize; units.len()];
+        let cost = lloyd(&units, &mut centres, &mut assignment, iterations);
+        (cost, centres, assignment)
+    };
+    if threads <= 1 {
+        for _ in 0..RESTARTS {
+            if consider(run_from(seed_plus_plus(&units, k, &mut rng, &mut scratch))) {
+                break;
+            }
+        }
+    } else {
+        let seeds: Vec<Vec<Vector3<f64>>> = (0..RESTARTS).map(|_| seed_plus_plus(&units, k, &mut rng, &mut scratch)).collect();
+        let chunk = RESTARTS.div_ceil(threads.min(RESTARTS));
+        let run_from = &run_from;
+        let runs: Vec<(f64, Vec<Vector3<f64>>, Vec<usize>)> = std::thread::scope(|scope| {
+            let mut parts = seeds.chunks(chunk);
+            let first = parts.next().unwrap_or_default();
+            let others: Vec<_> = parts.map(|part| scope.spawn(move || part.iter().cloned().map(run_from).collect::<Vec<_>>())).collect();
+            let mut runs: Vec<_> = first.iter().cloned().map(run_from).collect();
+            for handle in others {
+                runs.extend(handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
+            }
+            runs
+        });
+        for run in runs {
+            if consider(run) {
+                break;
+            }
         }
     }
     let Some((_, mut centres, assignment)) = best else {
@@ -421,6 +462,16 @@ pub(crate) mod tests {
         let a = cluster_directions(&normals, 3, 30, 42);
         let b = cluster_directions(&normals, 3, 30, 42);
         assert_eq!(a, b);
+        // The restarts shared among threads give the same clusters.
+        for threads in [2, 3, 4, 9] {
+            assert_eq!(cluster_directions_on_threads(&normals, 3, 30, 42, threads), a, "{threads} threads");
+        }
+        // Also where restarts differ in cost (noisy normals of a sphere, 5 clusters).
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let scattered: Vec<Vector3<f64>> =
+            (0..1500).map(|_| Vector3::new(rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5, rng.random::<f64>() - 0.5)).collect();
+        let one = cluster_directions(&scattered, 5, 30, 7);
+        assert_eq!(cluster_directions_on_threads(&scattered, 5, 30, 7, 2), one);
     }
 
     #[test]

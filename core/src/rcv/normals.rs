@@ -81,6 +81,19 @@ pub fn estimate_sampled_normals_towards(
     viewpoint: &Point3<f64>,
     max_normals: usize,
 ) -> Vec<Vector3<f64>> {
+    estimate_sampled_normals_on_threads(points, k, viewpoint, max_normals, 1)
+}
+
+/// [`estimate_sampled_normals_towards`] with the neighbour queries shared
+/// among `threads` threads (the calling one included); the normals are the
+/// same for any thread count.
+pub fn estimate_sampled_normals_on_threads(
+    points: &[Point3<f64>],
+    k: usize,
+    viewpoint: &Point3<f64>,
+    max_normals: usize,
+    threads: usize,
+) -> Vec<Vector3<f64>> {
     let mut normals = vec![Vector3::zeros(); points.len()];
     if k < MIN_NEIGHBOURS {
         return normals;
@@ -117,32 +130,51 @@ pub fn estimate_sampled_normals_towards(
         .collect();
     let tree: ImmutableKdTree<f32, 3> = ImmutableKdTree::new_from_slice(&tree_points);
 
-    // Neighbour coordinates, reused for every point.
-    let mut neighbourhood: Vec<Vector3<f64>> = Vec::with_capacity(qty.get());
     // Queries in Morton (Z-curve) order: successive queries visit the same
     // parts of the tree, which is kinder to the cache than scan order.
     let stride = finite.len().div_ceil(max_normals.max(1));
-    for i in morton_order(&finite, &lo) {
-        if i % stride != 0 {
-            continue;
+    let queries: Vec<usize> = morton_order(&finite, &lo).into_iter().filter(|i| i % stride == 0).collect();
+    let estimate = |part: &[usize]| -> Vec<(usize, Vector3<f64>)> {
+        // Neighbour coordinates, reused for every point of the part.
+        let mut neighbourhood: Vec<Vector3<f64>> = Vec::with_capacity(qty.get());
+        let mut found = Vec::with_capacity(part.len());
+        for &i in part {
+            // Unsorted (a heap): the covariance does not care about order.
+            let nearest = tree.nearest_n_within::<SquaredEuclidean>(&tree_points[i], f32::INFINITY, qty, false);
+            neighbourhood.clear();
+            neighbourhood.extend(nearest.iter().filter_map(|nn| usize::try_from(nn.item).ok().and_then(|j| finite.get(j)).copied()));
+            if neighbourhood.len() < MIN_NEIGHBOURS {
+                continue;
+            }
+            if let Some(normal) = neighbourhood_normal(&neighbourhood) {
+                found.push((i, orient(normal, &(viewpoint.coords - finite[i]))));
+            }
         }
-        let found = tree.nearest_n::<SquaredEuclidean>(&tree_points[i], qty);
-        neighbourhood.clear();
-        neighbourhood.extend(found.iter().filter_map(|nn| {
-            usize::try_from(nn.item)
-                .ok()
-                .and_then(|j| finite.get(j))
-                .copied()
-        }));
-        if neighbourhood.len() < MIN_NEIGHBOURS {
-            continue;
-        }
-        if let Some(normal) = neighbourhood_normal(&neighbourhood) {
-            normals[input_index[i]] = orient(normal, &(viewpoint.coords - finite[i]));
-        }
+        found
+    };
+    let threads = threads.clamp(1, queries.len().div_ceil(MIN_QUERIES_PER_THREAD).max(1));
+    let parts: Vec<Vec<(usize, Vector3<f64>)>> = if threads == 1 {
+        vec![estimate(&queries)]
+    } else {
+        let chunk = queries.len().div_ceil(threads);
+        let estimate = &estimate;
+        std::thread::scope(|scope| {
+            let mut chunks = queries.chunks(chunk);
+            let first = chunks.next().unwrap_or_default();
+            let others: Vec<_> = chunks.map(|part| scope.spawn(move || estimate(part))).collect();
+            let mut parts = vec![estimate(first)];
+            parts.extend(others.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))));
+            parts
+        })
+    };
+    for (i, normal) in parts.into_iter().flatten() {
+        normals[input_index[i]] = normal;
     }
     normals
 }
+
+/// Fewest neighbour queries worth a thread of their own.
+const MIN_QUERIES_PER_THREAD: usize = 256;
 
 /// Indices of `points` sorted by their Morton code (10 bits per axis over the
 /// points' bounding box, whose minimum corner is `lo`).
@@ -428,6 +460,27 @@ mod tests {
         // point: a small bias that grows with the neighbourhood's size.
         assert!(mean < 1.0, "mean radial error {mean} deg");
         assert!(worst < 5.0, "worst radial error {worst} deg");
+    }
+
+    #[test]
+    fn normals_are_the_same_on_any_thread_count_and_match_a_brute_force_search() {
+        let mut rng = ChaCha8Rng::seed_from_u64(21);
+        let centre = Point3::new(0.02, 0.01, 0.7);
+        let points: Vec<Point3<f64>> = (0..1500)
+            .map(|_| centre + Vector3::new(gaussian(&mut rng), gaussian(&mut rng), 0.3 * gaussian(&mut rng)).normalize() * 0.05)
+            .collect();
+        let one = estimate_sampled_normals_on_threads(&points, 16, &Point3::origin(), 1000, 1);
+        for threads in [2, 3, 8] {
+            assert_eq!(estimate_sampled_normals_on_threads(&points, 16, &Point3::origin(), 1000, threads), one, "{threads} threads");
+        }
+        // The second method: every distance computed, the 16 nearest taken.
+        for (i, p) in points.iter().enumerate().step_by(2) {
+            let mut by_distance: Vec<(f64, usize)> = points.iter().enumerate().map(|(j, q)| ((q - p).norm_squared(), j)).collect();
+            by_distance.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let neighbourhood: Vec<Vector3<f64>> = by_distance[..16].iter().map(|&(_, j)| points[j].coords).collect();
+            let expected = orient(neighbourhood_normal(&neighbourhood).expect("a normal"), &(-p.coords));
+            assert!((one[i] - expected).norm() < 1e-9, "point {i}: {:?} vs {expected:?}", one[i]);
+        }
     }
 
     #[test]

@@ -55,7 +55,7 @@
 use nalgebra::{Matrix3, Point3, Rotation3, SymmetricEigen, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::kmeans::cluster_directions;
+use super::kmeans::cluster_directions_on_threads;
 use super::normals::estimate_normals;
 
 /// How RCV chooses its projection axes (configuration; snake_case in files).
@@ -103,6 +103,15 @@ pub struct AxisParams {
     /// Smallest fraction of the normals a cluster must hold to give the second
     /// axis.
     pub min_cluster_weight: f64,
+    /// Threads the K-Means restarts may share (the result does not depend on
+    /// it). Set by RCV at run time from its spare threads, never read from a
+    /// configuration file.
+    #[serde(skip, default = "one_thread")]
+    pub threads: usize,
+}
+
+fn one_thread() -> usize {
+    1
 }
 
 impl Default for AxisParams {
@@ -116,6 +125,7 @@ impl Default for AxisParams {
             min_points: 10,
             min_axis_separation_deg: 30.0,
             min_cluster_weight: 0.02,
+            threads: 1,
         }
     }
 }
@@ -254,11 +264,12 @@ fn cluster_frame(
     if usable < needed {
         return Err(format!("{usable} usable normals, fewer than {needed}"));
     }
-    let clusters = cluster_directions(
+    let clusters = cluster_directions_on_threads(
         normals,
         params.clusters.max(2),
         params.kmeans_iterations,
         params.seed,
+        params.threads,
     );
     let Some(first) = clusters.first() else {
         return Err("no cluster".to_owned());

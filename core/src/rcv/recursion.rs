@@ -12,7 +12,7 @@
 
 use super::cross_view::{cross_view_box, range_overlap, vertical_range_of};
 use super::frustum::frustum_points;
-use super::normals::estimate_sampled_normals_towards;
+use super::normals::estimate_sampled_normals_on_threads;
 use super::projection_axes::{AxisMethod, AxisParams, axis_change_deg, projection_axes};
 use super::pseudo_view::{PseudoView, PseudoViewConfig, ViewPoint, render_pseudo_views};
 use crate::detector2d::{Detection2d, Detector2d, DetectorError, DetectorImage};
@@ -308,8 +308,11 @@ impl Rcv<'_> {
             active.push(Hypothesis { key: (index, 0), detection, stage: Stage::Frustum { points } });
         }
         while !active.is_empty() {
+            // Threads left over when fewer hypotheses than threads remain (one
+            // target) go to each hypothesis' own normal estimation.
+            let inner_threads = (config.threads / active.len()).max(1);
             let steps = map_in_parallel(std::mem::take(&mut active), config.threads, timings, |hypothesis, timings| {
-                self.render_step(hypothesis, footprint_per_m, timings)
+                self.render_step(hypothesis, footprint_per_m, inner_threads, timings)
             });
             let mut rendered = Vec::with_capacity(steps.len());
             for step in steps {
@@ -350,6 +353,7 @@ impl Rcv<'_> {
         &self,
         mut hypothesis: Hypothesis<'a>,
         footprint_per_m: f64,
+        inner_threads: usize,
         timings: &mut StageTimings,
     ) -> Rendering<'a> {
         let config = &self.config;
@@ -368,7 +372,7 @@ impl Rcv<'_> {
                     let reason = format!("only {} points left inside the box at step {steps}", track.points.len());
                     return Rendering::Done(key, track_result(detection, track, false, Some(reason), *steps));
                 }
-                self.next_frame(track, timings)
+                self.next_frame(track, inner_threads, timings)
             }
         };
         let points = match &hypothesis.stage {
@@ -396,19 +400,20 @@ impl Rcv<'_> {
 
     /// Step a: projection axes from a track's points, expressed in its previous
     /// frame, and the new frame they give (the Eq. 5.1 chain).
-    fn next_frame(&self, track: &mut Track, timings: &mut StageTimings) -> Isometry3<f64> {
+    fn next_frame(&self, track: &mut Track, threads: usize, timings: &mut StageTimings) -> Isometry3<f64> {
         let config = &self.config;
         let start = Instant::now();
         let camera_centre = Point3::origin();
         let normals_in_camera = track.normals.get_or_insert_with(|| {
             let positions: Vec<Point3<f64>> = track.points.iter().map(|p| p.position).collect();
-            estimate_sampled_normals_towards(&positions, config.axes.normal_neighbours, &camera_centre, config.axes.max_normals)
+            estimate_sampled_normals_on_threads(&positions, config.axes.normal_neighbours, &camera_centre, config.axes.max_normals, threads)
         });
         let frame_from_camera = track.camera_from_frame.inverse();
         let local: Vec<Point3<f64>> = track.points.iter().map(|p| frame_from_camera * p.position).collect();
         let local_normals: Vec<Vector3<f64>> = normals_in_camera.iter().map(|n| frame_from_camera.rotation * n).collect();
         let gravity = config.gravity_in_camera.map(|g| frame_from_camera.rotation * g);
-        let choice = projection_axes(config.axis_method, &local, &local_normals, gravity, &config.axes);
+        let params = AxisParams { threads, ..config.axes };
+        let choice = projection_axes(config.axis_method, &local, &local_normals, gravity, &params);
         let local_centroid = centroid_of_points(&local);
         let previous_from_next =
             Isometry3::from_parts(Translation3::from(local_centroid.coords), UnitQuaternion::from_rotation_matrix(&choice.rotation));

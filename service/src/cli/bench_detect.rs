@@ -11,9 +11,9 @@
 //! normals and axes, pseudo-view rendering, cross-view boxes and NMS), and set
 //! against its budget: the camera's frame period (33 ms) for one target, 150 ms
 //! for a full scene. One untimed run first loads the models. With
-//! `--threads 1,2` both cases run once per thread count (ONNX Runtime's per
-//! model and RCV's for its geometry), so the counts are compared on the same
-//! scenes in one run.
+//! `--threads 1,2` both cases run once per thread count (sessions per model,
+//! one thread each, and RCV's geometry threads), so the counts are compared on
+//! the same scenes in one run.
 
 use std::path::PathBuf;
 use std::time::Instant;
@@ -46,9 +46,9 @@ pub struct BenchDetectArgs {
     /// The 2D detectors.
     #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
-    /// Threads: ONNX Runtime's per model and RCV's for its geometry, one run of both
+    /// Threads: sessions per model (one thread each) and RCV's for its geometry, one run of both
     /// cases for each (comma-separated, so the counts are compared in one run on the
-    /// same machine state); by default `HANDOVER_DETECTOR_THREADS`, else 1. The
+    /// same machine state); by default `HANDOVER_DETECTOR_THREADS`, else the cores up to 4. The
     /// ground-truth detector runs once, on one thread.
     #[arg(long, value_delimiter = ',')]
     pub threads: Vec<usize>,
@@ -79,7 +79,7 @@ impl Spread {
 pub struct CaseResult {
     /// "one target" or "full scene".
     pub case: String,
-    /// ONNX Runtime threads per model and RCV's geometry threads (1 for the ground-truth detector).
+    /// Sessions per model and RCV's geometry threads (1 for the ground-truth detector).
     pub threads: usize,
     /// Runs timed.
     pub runs: usize,

@@ -28,9 +28,11 @@ use std::time::Instant;
 pub enum DetectorChoice {
     /// The simulator's 2D labels (`instances.png` next to the frame): measures the geometry's ceiling.
     GroundTruth,
-    /// The trained ONNX models: `models/camera.onnx` for camera images and
-    /// `models/pseudo_view.onnx` for pseudo-views (override with the environment
-    /// variables `HANDOVER_CAMERA_MODEL` and `HANDOVER_VIEW_MODEL`).
+    /// The trained ONNX models, quantized to 8 bits: `models/camera.int8.onnx`
+    /// for camera images and `models/pseudo_view.int8.onnx` for pseudo-views
+    /// (override with the environment variables `HANDOVER_CAMERA_MODEL` and
+    /// `HANDOVER_VIEW_MODEL`, e.g. with the float `models/camera.onnx` and
+    /// `models/pseudo_view.onnx`).
     Onnx,
 }
 

@@ -118,16 +118,14 @@ fn parse_detector_threads(value: Option<&str>, cores: usize) -> anyhow::Result<u
     }
 }
 
-/// [`load_models`] with an explicit number of ONNX Runtime threads per model.
+/// [`load_models`] with an explicit number of sessions (threads) per model.
 pub fn load_models_with_threads(camera_model: &Path, view_model: &Path, threads: usize) -> anyhow::Result<CameraAndViewDetectors> {
-    // The camera model runs one frame at a time: on `threads` intra-op threads.
-    // The view model runs batches of small views: one session per thread, one
-    // intra-op thread each, a batch split between them; that keeps the cores
-    // busier than ONNX Runtime's own threads on such small images.
-    let base = OnnxDetectorConfig { score_threshold: 0.1, ..OnnxDetectorConfig::default() };
-    let camera = OnnxDetectorConfig { intra_threads: threads, sessions: 1, ..base.clone() };
-    let view = OnnxDetectorConfig { intra_threads: 1, sessions: threads, ..base };
-    CameraAndViewDetectors::load_each(camera_model, &camera, view_model, &view)
+    // One session per thread, one intra-op thread each: a batch of views is
+    // split between the sessions, which keeps the cores busier than ONNX
+    // Runtime's own threads on such small images (on a 2-core machine two
+    // intra-op threads did not speed up even the camera model's 640x480 frame).
+    let onnx = OnnxDetectorConfig { score_threshold: 0.1, intra_threads: 1, sessions: threads, ..OnnxDetectorConfig::default() };
+    CameraAndViewDetectors::load(camera_model, view_model, &onnx)
         .with_context(|| format!("loading the detectors {} and {}", camera_model.display(), view_model.display()))
 }
 
