@@ -46,7 +46,7 @@ use crate::shape_family::ShapeFamily;
 
 use super::filters::{FilterConfig, Reachability, Rejection};
 use super::frame_alignment::{align_object_frame, validate_box, validate_gravity};
-use super::gripper_collision::{CollisionConfig, CollisionWorld, TablePlane, TargetShape};
+use super::gripper_collision::{CollisionConfig, CollisionWorld, Obstacle, TablePlane, TargetShape};
 use super::stability_score::{DEFAULT_ALPHA, stability};
 use super::{
     GeneratorInput, Grasp, ObjectFrame, SamplingDensity, family_box, family_container, family_curved, family_cylinder,
@@ -173,6 +173,12 @@ pub struct RejectionCounts {
     pub too_close: usize,
     /// Dropped by the gripper collision check.
     pub collision: usize,
+    /// Of those, the ones whose gripper hit the table.
+    pub collision_with_table: usize,
+    /// Of those, the ones whose gripper hit the target's own primitive.
+    pub collision_with_target: usize,
+    /// Of those, the ones whose gripper hit another object.
+    pub collision_with_other_object: usize,
     /// Dropped because the arm cannot reach the pre-grasp or the grasp.
     pub unreachable: usize,
     /// Kept.
@@ -186,7 +192,14 @@ impl RejectionCounts {
             Rejection::ApproachFromBelow { .. } => self.approach_from_below += 1,
             Rejection::TooLow { .. } => self.too_low += 1,
             Rejection::TooClose { .. } => self.too_close += 1,
-            Rejection::Collision(_) => self.collision += 1,
+            Rejection::Collision(hit) => {
+                self.collision += 1;
+                match hit.obstacle {
+                    Obstacle::Table => self.collision_with_table += 1,
+                    Obstacle::Target => self.collision_with_target += 1,
+                    Obstacle::Object(_) => self.collision_with_other_object += 1,
+                }
+            }
             Rejection::Unreachable => self.unreachable += 1,
         }
     }
@@ -197,13 +210,17 @@ impl std::fmt::Display for RejectionCounts {
         write!(
             f,
             "{} generated: {} wider than the gripper, {} approaching from below, {} too low, \
-             {} too close to another object, {} colliding, {} unreachable, {} kept",
+             {} too close to another object, {} colliding ({} with the table, {} with the target, {} with another object), \
+             {} unreachable, {} kept",
             self.generated,
             self.too_wide,
             self.approach_from_below,
             self.too_low,
             self.too_close,
             self.collision,
+            self.collision_with_table,
+            self.collision_with_target,
+            self.collision_with_other_object,
             self.unreachable,
             self.kept
         )
@@ -788,6 +805,12 @@ mod tests {
             .expect("still graspable from elsewhere");
         assert!(crowded.grasps.len() < alone.grasps.len());
         assert!(crowded.counts.too_close + crowded.counts.collision > 0);
+        // Collisions are told apart by what the gripper hit, and add up.
+        let c = crowded.counts;
+        assert_eq!(c.collision, c.collision_with_table + c.collision_with_target + c.collision_with_other_object);
+        assert_eq!(alone.counts.collision_with_other_object, 0, "alone, nothing else can be hit: {}", alone.counts);
+        assert!(c.collision_with_other_object > alone.counts.collision_with_other_object || c.too_close > 0, "{c}");
+        assert!(c.to_string().contains(&format!("{} colliding ({} with the table", c.collision, c.collision_with_table)), "{c}");
         for grasp in &crowded.grasps {
             // No grasp enters from the +x face next to the wall.
             assert!(grasp.translation.x < 0.03 - 1e-9 || grasp.approach().x > -0.5);
