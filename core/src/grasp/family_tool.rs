@@ -17,9 +17,9 @@
 //! is the handle's), all of `candidates_per_object` on the handle, half of it
 //! tilted copies.
 
-use nalgebra::Point3;
+use nalgebra::{Point3, Unit, Vector3};
 
-use super::{GeneratorInput, Grasp, family_cylinder::side_grasps, round_side_depth};
+use super::{GeneratorInput, Grasp, bin_centres, circle_grid, family_cylinder::side_grasps, round_side_depth};
 
 /// Slices along the shaft the handle is found from.
 pub const HANDLE_BINS: usize = 10;
@@ -37,7 +37,49 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let (y_lo, y_hi) = handle_range(input.points_in_object, h.y);
     let n = (input.density.candidates_per_object / 2).max(1);
     let mut rng = input.rng();
-    side_grasps(r, y_lo, y_hi, n, round_side_depth(r, input.max_depth_m), &mut rng)
+    let depth = round_side_depth(r, input.max_depth_m);
+    let mut grasps = side_grasps(r, y_lo, y_hi, n, depth, &mut rng);
+    grasps.extend(pinches_from_above(r, y_lo, y_hi, &input.gravity_in_object, circle_grid(n).0, depth));
+    grasps
+}
+
+/// A lying tool's shaft is at most this far from horizontal, degrees, for
+/// [`pinches_from_above`].
+pub const LYING_SHAFT_MAX_SLOPE_DEG: f64 = 30.0;
+/// The pinches from above lean at most this far from straight down, degrees.
+pub const PINCH_MAX_LEAN_DEG: f64 = 12.0;
+/// Pinches from above per level along the handle.
+pub const PINCHES_PER_LEVEL: usize = 5;
+
+/// **(decision, beyond Alg. 8)** Extra grasps for a tool lying on the table
+/// (a pen, a screwdriver): straight down onto the shaft and leaning at most
+/// [`PINCH_MAX_LEAN_DEG`] about it, [`PINCHES_PER_LEVEL`] per level at
+/// `levels` levels of the handle. Of the side poses around the shaft, only
+/// those within about that lean of vertical keep the lower finger off the
+/// table when the shaft is a centimetre thick: with a 1 cm pen, 10 of Alg. 8's
+/// 400 poses (the simulator's exact box) and often none of them on a detected
+/// box, so the pinches fill the one cone that works. None when the shaft
+/// slopes by more than [`LYING_SHAFT_MAX_SLOPE_DEG`] (a standing tool).
+pub fn pinches_from_above(r: f64, y_lo: f64, y_hi: f64, gravity: &Unit<Vector3<f64>>, levels: usize, depth: f64) -> Vec<Grasp> {
+    let across = Vector3::new(gravity.x, 0.0, gravity.z);
+    if gravity.y.abs() > LYING_SHAFT_MAX_SLOPE_DEG.to_radians().sin() || across.norm() < 1e-9 {
+        return Vec::new();
+    }
+    // The grasp point on top of the shaft is opposite gravity's direction across it.
+    let top = (-across.z).atan2(-across.x);
+    let lean = PINCH_MAX_LEAN_DEG.to_radians();
+    let mut grasps = Vec::with_capacity(levels * PINCHES_PER_LEVEL);
+    for y in bin_centres(y_lo, y_hi, levels.max(1)) {
+        for delta in bin_centres(-lean, lean, PINCHES_PER_LEVEL) {
+            let theta = top + delta;
+            let radial = Vector3::new(theta.cos(), 0.0, theta.sin());
+            let approach = -radial;
+            if let Some(g) = Grasp::from_axes(&approach, &approach.cross(&Vector3::y()), Point3::from(radial * r) + Vector3::y() * y, 2.0 * r, depth) {
+                grasps.push(g);
+            }
+        }
+    }
+    grasps
 }
 
 /// The handle's range along y, `[lo, hi]` within `[-half_length, half_length]`,
@@ -131,5 +173,30 @@ mod tests {
         }
         // Without points, the whole shaft.
         assert_eq!(handle_range(&[], 0.1), (-0.1, 0.1));
+    }
+
+    #[test]
+    fn a_lying_tool_also_gets_pinches_from_above_and_a_standing_one_does_not() {
+        // A pen along y, gravity along +z: the top of the shaft is at -z.
+        let down = Vector3::z_axis();
+        let pinches = pinches_from_above(0.005, -0.05, 0.05, &down, 4, 0.009);
+        assert_eq!(pinches.len(), 4 * PINCHES_PER_LEVEL);
+        for g in &pinches {
+            let lean = g.approach().angle(&down).to_degrees();
+            assert!(lean <= PINCH_MAX_LEAN_DEG + 1e-9, "leans {lean} deg");
+            // On the shaft's surface, pointing through the axis, closing across the shaft.
+            assert!((Vector3::new(g.translation.x, 0.0, g.translation.z).norm() - 0.005).abs() < 1e-12);
+            assert!(g.translation.z < 0.0 && g.closing().y.abs() < 1e-12 && (g.width - 0.01).abs() < 1e-12);
+            let to_axis = -Vector3::new(g.translation.x, 0.0, g.translation.z).normalize();
+            assert!((g.approach() - to_axis).norm() < 1e-12);
+        }
+        // Straight down is among them (an odd count centres one on it).
+        assert!(pinches.iter().any(|g| g.approach().angle(&down) < 1e-9));
+        // Standing (shaft along gravity) or steeper than the limit: none.
+        assert!(pinches_from_above(0.005, -0.05, 0.05, &Vector3::y_axis(), 4, 0.009).is_empty());
+        let steep = Unit::new_normalize(Vector3::new(0.0, 0.6, 0.8));
+        assert!(pinches_from_above(0.005, -0.05, 0.05, &steep, 4, 0.009).is_empty());
+        let gentle = Unit::new_normalize(Vector3::new(0.0, 0.4, 0.9));
+        assert_eq!(pinches_from_above(0.005, -0.05, 0.05, &gentle, 4, 0.009).len(), 20);
     }
 }
