@@ -829,17 +829,23 @@ impl OnnxDetector {
     }
 }
 
+/// Images of a batch (their indices) that run together on one canvas.
+type CanvasRun = ((u32, u32), Vec<usize>);
+
+/// Each image's detections, by its index in the batch.
+type FoundByImage = Vec<(usize, Vec<Detection2d>)>;
+
 /// Splits a batch's canvas groups into runs of at most `chunk` images for
 /// `workers` sessions, each group into up to `workers` parts, and gives each
 /// run to the worker with the least work so far (pixels), largest runs first.
-fn plan_runs(groups: Vec<((u32, u32), Vec<usize>)>, workers: usize, chunk: usize) -> Vec<Vec<((u32, u32), Vec<usize>)>> {
+fn plan_runs(groups: Vec<CanvasRun>, workers: usize, chunk: usize) -> Vec<Vec<CanvasRun>> {
     let workers = workers.max(1);
-    let mut runs: Vec<((u32, u32), Vec<usize>)> = Vec::new();
+    let mut runs: Vec<CanvasRun> = Vec::new();
     for (canvas, members) in groups {
         let per_run = members.len().div_ceil(workers).clamp(1, chunk.max(1));
         runs.extend(members.chunks(per_run).map(|part| (canvas, part.to_vec())));
     }
-    let work = |(canvas, members): &((u32, u32), Vec<usize>)| u64::from(canvas.0) * u64::from(canvas.1) * members.len() as u64;
+    let work = |(canvas, members): &CanvasRun| u64::from(canvas.0) * u64::from(canvas.1) * members.len() as u64;
     runs.sort_by_key(|run| std::cmp::Reverse(work(run)));
     let mut plan = vec![Vec::new(); workers];
     let mut load = vec![0u64; workers];
@@ -864,7 +870,7 @@ impl Detector2d for OnnxDetector {
         }
         // Images that need the same canvas run together, so a small image is not
         // padded to a large one's canvas (pseudo-views cut to their points differ).
-        let mut groups: Vec<((u32, u32), Vec<usize>)> = Vec::new();
+        let mut groups: Vec<CanvasRun> = Vec::new();
         for (i, image) in images.iter().enumerate() {
             let canvas = self.canvas_for(std::slice::from_ref(image));
             match groups.iter_mut().find(|(c, _)| *c == canvas) {
@@ -874,7 +880,7 @@ impl Detector2d for OnnxDetector {
         }
         let chunk = self.fixed_batch.unwrap_or(images.len()).max(1);
         let plan = plan_runs(groups, self.sessions.len().min(images.len()), chunk);
-        let run_worker = &|worker: usize, runs: &[((u32, u32), Vec<usize>)]| -> Result<Vec<(usize, Vec<Detection2d>)>, OnnxError> {
+        let run_worker = &|worker: usize, runs: &[CanvasRun]| -> Result<FoundByImage, OnnxError> {
             let mut found = Vec::new();
             for (canvas, members) in runs {
                 let batch: Vec<DetectorImage<'_>> = members.iter().map(|&i| images[i]).collect();
@@ -882,7 +888,7 @@ impl Detector2d for OnnxDetector {
             }
             Ok(found)
         };
-        let results: Vec<Result<Vec<(usize, Vec<Detection2d>)>, OnnxError>> = match plan.as_slice() {
+        let results: Vec<Result<FoundByImage, OnnxError>> = match plan.as_slice() {
             [only] => vec![run_worker(0, only)],
             [first, others @ ..] => std::thread::scope(|scope| {
                 let handles: Vec<_> = others.iter().enumerate().map(|(k, runs)| scope.spawn(move || run_worker(k + 1, runs))).collect();

@@ -314,7 +314,7 @@ pub enum InfeasibleReason {
     #[error("every candidate was rejected ({counts})")]
     AllRejected {
         /// What each stage dropped.
-        counts: RejectionCounts,
+        counts: Box<RejectionCounts>,
     },
 }
 
@@ -491,7 +491,7 @@ pub(crate) fn filter_and_score(
     }
     counts.kept = grasps.len();
     if grasps.is_empty() {
-        return Err(fail(InfeasibleReason::AllRejected { counts }));
+        return Err(fail(InfeasibleReason::AllRejected { counts: Box::new(counts) }));
     }
     Ok(ObjectGrasps { object: index, class: object.class.clone(), family, grasps, counts })
 }
@@ -836,7 +836,7 @@ mod tests {
         let nowhere = |_: &Isometry3<f64>| false;
         let err = object_grasps(&objects, 0, &context(), &config, &nowhere).expect_err("unreachable");
         assert!(
-            matches!(err.reason, InfeasibleReason::AllRejected { counts } if counts.unreachable > 0 && counts.kept == 0)
+            matches!(err.reason, InfeasibleReason::AllRejected { ref counts } if counts.unreachable > 0 && counts.kept == 0)
         );
     }
 
