@@ -194,8 +194,10 @@ mod tests {
     fn the_shipped_8_bit_models_find_what_their_float_originals_find() {
         // The defaults are quantized copies (scripts/quantize_detectors.py); on
         // simulated frames from seeds that neither saw (calibration used
-        // 20000-20059), their confident detections must match the float
-        // models' in class and place.
+        // 20000-20059), the 8-bit camera model's detections must match the
+        // float one's confident detections in class and place (the
+        // pseudo-view model's accuracy is measured by `dataset eval2d` and
+        // `eval detect`, see models/README.md).
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../models");
         let float = load_models_with_threads(&root.join("camera.onnx"), &root.join("pseudo_view.onnx"), 1).expect("float models load");
         let (camera, view) = model_paths();
