@@ -17,6 +17,7 @@ pub mod handover_motion;
 pub mod mpc;
 pub mod onnx_detector;
 pub mod oriented_box;
+pub mod parallel;
 pub mod rcv;
 pub mod shape_family;
 

@@ -880,7 +880,7 @@ impl Detector2d for OnnxDetector {
         }
         let chunk = self.fixed_batch.unwrap_or(images.len()).max(1);
         let plan = plan_runs(groups, self.sessions.len().min(images.len()), chunk);
-        let run_worker = &|worker: usize, runs: &[CanvasRun]| -> Result<FoundByImage, OnnxError> {
+        let run_worker = |worker: usize, runs: &[CanvasRun]| -> Result<FoundByImage, OnnxError> {
             let mut found = Vec::new();
             for (canvas, members) in runs {
                 let batch: Vec<DetectorImage<'_>> = members.iter().map(|&i| images[i]).collect();
@@ -888,16 +888,8 @@ impl Detector2d for OnnxDetector {
             }
             Ok(found)
         };
-        let results: Vec<Result<FoundByImage, OnnxError>> = match plan.as_slice() {
-            [only] => vec![run_worker(0, only)],
-            [first, others @ ..] => std::thread::scope(|scope| {
-                let handles: Vec<_> = others.iter().enumerate().map(|(k, runs)| scope.spawn(move || run_worker(k + 1, runs))).collect();
-                let mut results = vec![run_worker(0, first)];
-                results.extend(handles.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))));
-                results
-            }),
-            [] => Vec::new(),
-        };
+        // One run list per session: chunk k is worker k's.
+        let results = crate::parallel::map_chunks(&plan, plan.len(), |worker, runs| runs.first().map_or(Ok(Vec::new()), |r| run_worker(worker, r)));
         let mut out = vec![Vec::new(); images.len()];
         for result in results {
             for (i, found) in result? {

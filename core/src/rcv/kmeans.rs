@@ -105,30 +105,13 @@ pub fn cluster_directions_on_threads(
         let cost = lloyd(&units, &mut centres, &mut assignment, iterations);
         (cost, centres, assignment)
     };
-    if threads <= 1 {
-        for _ in 0..RESTARTS {
-            if consider(run_from(seed_plus_plus(&units, k, &mut rng, &mut scratch))) {
-                break;
-            }
-        }
-    } else {
-        let seeds: Vec<Vec<Vector3<f64>>> = (0..RESTARTS).map(|_| seed_plus_plus(&units, k, &mut rng, &mut scratch)).collect();
-        let chunk = RESTARTS.div_ceil(threads.min(RESTARTS));
-        let run_from = &run_from;
-        let runs: Vec<(f64, Vec<Vector3<f64>>, Vec<usize>)> = std::thread::scope(|scope| {
-            let mut parts = seeds.chunks(chunk);
-            let first = parts.next().unwrap_or_default();
-            let others: Vec<_> = parts.map(|part| scope.spawn(move || part.iter().cloned().map(run_from).collect::<Vec<_>>())).collect();
-            let mut runs: Vec<_> = first.iter().cloned().map(run_from).collect();
-            for handle in others {
-                runs.extend(handle.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic)));
-            }
-            runs
-        });
-        for run in runs {
-            if consider(run) {
-                break;
-            }
+    // Every restart is seeded first, in order, so the runs do not depend on
+    // how they are shared among threads.
+    let seeds: Vec<Vec<Vector3<f64>>> = (0..RESTARTS).map(|_| seed_plus_plus(&units, k, &mut rng, &mut scratch)).collect();
+    let runs = crate::parallel::map_chunks(&seeds, threads, |_, part| part.iter().cloned().map(&run_from).collect::<Vec<_>>());
+    for run in runs.into_iter().flatten() {
+        if consider(run) {
+            break;
         }
     }
     let Some((_, mut centres, assignment)) = best else {

@@ -152,21 +152,8 @@ pub fn estimate_sampled_normals_on_threads(
         }
         found
     };
-    let threads = threads.clamp(1, queries.len().div_ceil(MIN_QUERIES_PER_THREAD).max(1));
-    let parts: Vec<Vec<(usize, Vector3<f64>)>> = if threads == 1 {
-        vec![estimate(&queries)]
-    } else {
-        let chunk = queries.len().div_ceil(threads);
-        let estimate = &estimate;
-        std::thread::scope(|scope| {
-            let mut chunks = queries.chunks(chunk);
-            let first = chunks.next().unwrap_or_default();
-            let others: Vec<_> = chunks.map(|part| scope.spawn(move || estimate(part))).collect();
-            let mut parts = vec![estimate(first)];
-            parts.extend(others.into_iter().map(|h| h.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))));
-            parts
-        })
-    };
+    let threads = threads.min(queries.len().div_ceil(MIN_QUERIES_PER_THREAD));
+    let parts = crate::parallel::map_chunks(&queries, threads, |_, part| estimate(part));
     for (i, normal) in parts.into_iter().flatten() {
         normals[input_index[i]] = normal;
     }
