@@ -40,7 +40,9 @@
 //! them and the parts run side by side, one thread each, which uses the cores
 //! far better than ONNX Runtime's intra-op threads on RCV's small views (the
 //! two pseudo-views of one target run at once, a full scene's batch in halves).
-//! Intra-op threads default to 1 ([`OnnxDetectorConfig::intra_threads`]).
+//! Intra-op threads default to 1 ([`OnnxDetectorConfig::intra_threads`]); a
+//! single larger image (the camera frame) does gain from a few
+//! ([`CameraAndViewDetectors::load_each`] configures the two models apart).
 
 use crate::detector2d::{Detection2d, Detector2d, DetectorError, DetectorImage};
 use crate::BoundingBox2d;
@@ -937,8 +939,20 @@ impl CameraAndViewDetectors {
     /// detection's class. The pseudo-view model never enlarges its images
     /// ([`OnnxDetectorConfig::scale_up`]).
     pub fn load(camera: &Path, view: &Path, config: &OnnxDetectorConfig) -> Result<CameraAndViewDetectors, OnnxError> {
-        let view_config = OnnxDetectorConfig { scale_up: false, ..config.clone() };
-        let pair = CameraAndViewDetectors { camera: shared_detector(camera, config)?, view: shared_detector(view, &view_config)? };
+        Self::load_each(camera, config, view, config)
+    }
+
+    /// [`CameraAndViewDetectors::load`] with a configuration per model (e.g.
+    /// one session with several intra-op threads for the single camera frame,
+    /// several sessions of one thread for the batches of pseudo-views).
+    pub fn load_each(
+        camera: &Path,
+        camera_config: &OnnxDetectorConfig,
+        view: &Path,
+        view_config: &OnnxDetectorConfig,
+    ) -> Result<CameraAndViewDetectors, OnnxError> {
+        let view_config = OnnxDetectorConfig { scale_up: false, ..view_config.clone() };
+        let pair = CameraAndViewDetectors { camera: shared_detector(camera, camera_config)?, view: shared_detector(view, &view_config)? };
         if pair.camera.classes() != pair.view.classes() {
             return Err(OnnxError::Classes {
                 model: pair.view.name(),

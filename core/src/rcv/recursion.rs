@@ -38,6 +38,14 @@ pub struct RcvConfig {
     pub axis_tolerance_deg: f64,
     /// Boxes whose centre and edges change by less than this have converged (criterion 2), metres.
     pub box_tolerance_m: f64,
+    /// **(decision)** Check criterion 1 as soon as a step's axes are known,
+    /// before its pseudo-views are rendered: axes within `axis_tolerance_deg`
+    /// of the previous step's end the recursion with the previous step's box,
+    /// since views in (nearly) the same frame would only repeat it. Thesis
+    /// 5.2.3 names the criterion, not when it is checked; `false` checks it
+    /// after the views, as the first implementation did (one more view batch
+    /// per object, most objects' last). Chosen on tuning scenes, see `models/README.md`.
+    pub axes_checked_before_views: bool,
     /// Normal estimation and clustering for the projection axes.
     pub axes: AxisParams,
     /// Most points used per frustum (a deterministic even subsample beyond it).
@@ -75,6 +83,7 @@ impl Default for RcvConfig {
             max_steps: 4,
             axis_tolerance_deg: 2.0,
             box_tolerance_m: 0.003,
+            axes_checked_before_views: true,
             axes: AxisParams { normal_neighbours: 16, ..AxisParams::default() },
             max_points: 2500,
             min_points: 20,
@@ -158,6 +167,16 @@ pub struct Rcv<'d> {
     pub view_detector: &'d dyn Detector2d,
     /// Thresholds.
     pub config: RcvConfig,
+}
+
+/// Steps (step 0 in the camera axes included) before a convergence criterion
+/// may end a hypothesis: step 1 is the first in axes from the normals, so the
+/// first comparison that means anything is step 2's against step 1's.
+const MIN_STEPS_BEFORE_CONVERGENCE: usize = 2;
+
+/// How far the projection axes turned between two frames of the chain, degrees.
+fn axes_turn_deg(previous: &Isometry3<f64>, next: &Isometry3<f64>) -> f64 {
+    axis_change_deg(&previous.rotation.to_rotation_matrix(), &next.rotation.to_rotation_matrix())
 }
 
 fn ms_since(start: Instant) -> f64 {
@@ -372,7 +391,12 @@ impl Rcv<'_> {
                     let reason = format!("only {} points left inside the box at step {steps}", track.points.len());
                     return Rendering::Done(key, track_result(detection, track, false, Some(reason), *steps));
                 }
-                self.next_frame(track, inner_threads, timings)
+                let next = self.next_frame(track, inner_threads, timings);
+                if config.axes_checked_before_views && *steps >= MIN_STEPS_BEFORE_CONVERGENCE && axes_turn_deg(&track.camera_from_frame, &next) < config.axis_tolerance_deg {
+                    // Criterion 1: the new axes repeat the last step's frame.
+                    return Rendering::Done(key, track_result(detection, track, true, None, *steps));
+                }
+                next
             }
         };
         let points = match &hypothesis.stage {
@@ -542,7 +566,7 @@ impl Rcv<'_> {
         let box_in_camera = to_camera(&camera_from_next, &cross_view_box(front, &front_det.bbox, side, &side_det.bbox));
         let inside = segment(&track.points, &box_in_camera, config.segmentation_margin_m);
         // g. Convergence.
-        let axes_turn = axis_change_deg(&track.camera_from_frame.rotation.to_rotation_matrix(), &camera_from_next.rotation.to_rotation_matrix());
+        let axes_turn = axes_turn_deg(&track.camera_from_frame, &camera_from_next);
         let box_change = track.box_in_camera.map_or(f64::INFINITY, |b| box_change_m(&b, &box_in_camera));
         steps += 1;
         if inside.len() >= config.min_points {
@@ -552,7 +576,8 @@ impl Rcv<'_> {
         track.camera_from_frame = camera_from_next;
         track.box_in_camera = Some(box_in_camera);
         timings.boxes_ms += ms_since(start);
-        if steps > 2 && (axes_turn < config.axis_tolerance_deg || box_change < config.box_tolerance_m) {
+        let axes_stable = !config.axes_checked_before_views && axes_turn < config.axis_tolerance_deg;
+        if steps > MIN_STEPS_BEFORE_CONVERGENCE && (axes_stable || box_change < config.box_tolerance_m) {
             return Outcome::Done(key, Box::new(track_result(detection, &track, true, None, steps)));
         }
         Outcome::Next(Hypothesis { key, detection, stage: Stage::Refining { track, steps } })
@@ -868,6 +893,30 @@ mod tests {
         }
         fn name(&self) -> String {
             "counting".into()
+        }
+    }
+
+    #[test]
+    fn stable_axes_end_the_recursion_before_views_that_would_repeat_the_last_frame() {
+        for (roll, pitch, yaw) in [(0.5, 0.3, 0.9), (-0.6, 0.4, 0.2)] {
+            let truth = lone_box(roll, pitch, yaw);
+            let (frame, detector) = frame_of(&[truth]);
+            let run = |axes_checked_before_views: bool| {
+                let counting = Counting(&detector, std::sync::Mutex::new(Vec::new()));
+                let config = RcvConfig { axes_checked_before_views, ..RcvConfig::default() };
+                let out = Rcv { image_detector: &detector, view_detector: &counting, config }.detect(&frame, None).expect("runs");
+                let batches = counting.1.into_inner().expect("not poisoned").len();
+                (out.detections[0].clone(), batches)
+            };
+            let ((early, early_batches), (late, late_batches)) = (run(true), run(false));
+            assert!(early.converged && late.converged, "{:?} {:?}", early.reason, late.reason);
+            // The box converges on its axes here: checked before the views, the
+            // last view batch (a repeat of the frame before) is not run.
+            assert_eq!((early.steps, early_batches), (late.steps - 1, late_batches - 1), "rpy ({roll}, {pitch}, {yaw})");
+            assert_eq!(early_batches, early.steps);
+            for d in [&early, &late] {
+                assert!(iou_3d(&d.box_in_camera, &truth) > 0.85, "rpy ({roll}, {pitch}, {yaw}): IoU {}", iou_3d(&d.box_in_camera, &truth));
+            }
         }
     }
 

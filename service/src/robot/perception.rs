@@ -89,7 +89,7 @@ pub fn model_paths() -> (PathBuf, PathBuf) {
 /// The camera-image and pseudo-view models, as RCV runs them. RCV filters camera
 /// detections by its own `min_score` and picks one pseudo-view detection of the
 /// frustum's class per view, so the models' low threshold only adds candidates.
-/// Each model runs on [`detector_threads`] ONNX Runtime threads.
+/// Each model runs on [`detector_threads`] threads (see [`load_models_with_threads`]).
 pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<CameraAndViewDetectors> {
     load_models_with_threads(camera_model, view_model, detector_threads()?)
 }
@@ -118,14 +118,20 @@ fn parse_detector_threads(value: Option<&str>, cores: usize) -> anyhow::Result<u
     }
 }
 
-/// [`load_models`] with an explicit number of sessions (threads) per model.
+/// [`load_models`] with an explicit number of threads per model.
+///
+/// - The **camera model** gets one session with `threads` intra-op threads: it
+///   sees one frame per call. Two threads took 0.83 times as long as one for
+///   the 8-bit model on a 2-core machine (`handover bench detect`, one target).
+/// - The **pseudo-view model** gets `threads` sessions of one thread each: a
+///   batch of views is split between them (`OnnxDetectorConfig::sessions`),
+///   which keeps the cores busier than ONNX Runtime's own threads on such small
+///   images (two threads on one 160x160 view: 0.9 times as long as one, two
+///   sessions on two views side by side: 0.55 times as long as one after the other).
 pub fn load_models_with_threads(camera_model: &Path, view_model: &Path, threads: usize) -> anyhow::Result<CameraAndViewDetectors> {
-    // One session per thread, one intra-op thread each: a batch of views is
-    // split between the sessions, which keeps the cores busier than ONNX
-    // Runtime's own threads on such small images (on a 2-core machine two
-    // intra-op threads did not speed up even the camera model's 640x480 frame).
-    let onnx = OnnxDetectorConfig { score_threshold: 0.1, intra_threads: 1, sessions: threads, ..OnnxDetectorConfig::default() };
-    CameraAndViewDetectors::load(camera_model, view_model, &onnx)
+    let view = OnnxDetectorConfig { score_threshold: 0.1, intra_threads: 1, sessions: threads, ..OnnxDetectorConfig::default() };
+    let camera = OnnxDetectorConfig { intra_threads: threads, sessions: 1, ..view.clone() };
+    CameraAndViewDetectors::load_each(camera_model, &camera, view_model, &view)
         .with_context(|| format!("loading the detectors {} and {}", camera_model.display(), view_model.display()))
 }
 
