@@ -15,8 +15,17 @@
 //! (-f'(x), 0, 1), w = the median edge, d = 2/3 of the y edge (capped at the
 //! gripper's maximum depth).
 //!
+//! **(decision, beyond Alg. 6)** The curve is fitted along the points' own
+//! chord: the principal axis of their (x, z) scatter, which is the box's x
+//! when the box is aligned with the fruit. A box from RCV may be turned by
+//! 20-40 degrees in that plane (the tightest box around a bent fruit is
+//! ambiguous); fitted along the box's x, the parabola then misses the bend
+//! and the fingers close obliquely across the fruit, which slips (bananas
+//! held 2 of 13 times in the grasp trials on seeds 5000-5299).
+//!
 //! Sampling: half of `candidates_per_object` along each face's curve, at bin
-//! centres over the box's x range.
+//! centres over the points' extent along the chord (the box's x range without
+//! points).
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -75,10 +84,48 @@ pub fn fit_quadratic(points_in_object: &[Point3<f64>]) -> Option<Quadratic> {
     Some(Quadratic { a: k.x / (scale * scale), b: k.y / scale, c: k.z })
 }
 
+/// The angle, radians within (-pi/2, pi/2], from the object frame's x to the
+/// principal axis of the points' (x, z) scatter (the chord of a bent object);
+/// 0 with fewer than [`MIN_FIT_POINTS`] points or a scatter without a
+/// principal direction.
+pub fn chord_angle(points_in_object: &[Point3<f64>]) -> f64 {
+    if points_in_object.len() < MIN_FIT_POINTS {
+        return 0.0;
+    }
+    let n = points_in_object.len() as f64;
+    let (mx, mz) = points_in_object.iter().fold((0.0, 0.0), |(x, z), p| (x + p.x / n, z + p.z / n));
+    let (mut sxx, mut szz, mut sxz) = (0.0, 0.0, 0.0);
+    for p in points_in_object {
+        let (dx, dz) = (p.x - mx, p.z - mz);
+        sxx += dx * dx;
+        szz += dz * dz;
+        sxz += dx * dz;
+    }
+    if sxz.abs() <= 1e-12 * (sxx + szz) {
+        // Already along an axis: x when x holds the larger spread.
+        return if szz > sxx { std::f64::consts::FRAC_PI_2 } else { 0.0 };
+    }
+    0.5 * (2.0 * sxz).atan2(sxx - szz)
+}
+
+/// The object frame turned by `angle` about y: x along the chord, z across it.
+fn chord_frame(angle: f64) -> nalgebra::Rotation3<f64> {
+    nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), -angle)
+}
+
 /// Candidate grasps in the object frame (Alg. 6).
 pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let h = input.frame.half_extents;
-    let curve = fit_quadratic(input.points_in_object).unwrap_or(Quadratic { a: 0.0, b: 0.0, c: 0.0 });
+    // The points in the chord's frame (x along the chord), where the parabola is fitted.
+    let object_from_chord = chord_frame(chord_angle(input.points_in_object));
+    let chord_from_object = object_from_chord.inverse();
+    let points_in_chord: Vec<Point3<f64>> = input.points_in_object.iter().map(|p| chord_from_object * p).collect();
+    let curve = fit_quadratic(&points_in_chord).unwrap_or(Quadratic { a: 0.0, b: 0.0, c: 0.0 });
+    let (x_lo, x_hi) = if points_in_chord.len() >= MIN_FIT_POINTS {
+        points_in_chord.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.x), hi.max(p.x)))
+    } else {
+        (-h.x, h.x)
+    };
     let mut edges = [2.0 * h.x, 2.0 * h.y, 2.0 * h.z];
     edges.sort_by(f64::total_cmp);
     let width = edges[1];
@@ -87,10 +134,12 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let mut grasps = Vec::with_capacity(2 * per_curve);
     for face in [-1.0, 1.0] {
         let approach = Vector3::new(0.0, -face, 0.0);
-        for x in bin_centres(-h.x, h.x, per_curve) {
-            let p = Point3::new(x, face * h.y, curve.value(x).clamp(-h.z, h.z));
-            let closing = Vector3::new(-curve.slope(x), 0.0, 1.0);
-            let width = local_width(input.points_in_object, x, &closing).map_or(width, |w| w.min(width));
+        for x in bin_centres(x_lo, x_hi, per_curve) {
+            let on_curve = object_from_chord * Point3::new(x, face * h.y, curve.value(x));
+            let p = Point3::new(on_curve.x.clamp(-h.x, h.x), on_curve.y, on_curve.z.clamp(-h.z, h.z));
+            let closing_in_chord = Vector3::new(-curve.slope(x), 0.0, 1.0);
+            let closing = object_from_chord * closing_in_chord;
+            let width = local_width(&points_in_chord, x, &closing_in_chord).map_or(width, |w| w.min(width));
             if let Some(g) = Grasp::from_axes(&approach, &closing, p, width, depth) {
                 grasps.push(g);
             }
@@ -183,5 +232,43 @@ mod tests {
         let w = local_width(&points, 0.0, &Vector3::z()).expect("points");
         assert!((w - 0.028).abs() < 0.001, "{w}");
         assert!(local_width(&points, 0.5, &Vector3::z()).is_none());
+    }
+
+    #[test]
+    fn a_box_turned_in_the_curve_plane_still_gives_grasps_across_the_bent_fruit() {
+        // The banana of the test above seen in a box turned by 25 degrees about y.
+        let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 25f64.to_radians());
+        let points: Vec<Point3<f64>> = banana_points().iter().map(|p| turn * p).collect();
+        assert!((chord_angle(&points) - (-25f64).to_radians()).abs() < 1e-9, "{}", chord_angle(&points).to_degrees());
+        let f = ObjectFrame {
+            family: ShapeFamily::Curved,
+            scene_from_object: Isometry3::identity(),
+            half_extents: Vector3::new(0.1, 0.015, 0.06),
+        };
+        let input = GeneratorInput {
+            frame: &f,
+            points_in_object: &points,
+            gravity_in_object: Vector3::y_axis(),
+            max_depth_m: 0.04,
+            density: SamplingDensity { candidates_per_object: 100, seed: 0 },
+        };
+        let grasps = generate(&input);
+        assert_eq!(grasps.len(), 100);
+        for g in &grasps {
+            // Back in the fruit's own frame: on its curve, closing along its normal, about 3 cm wide.
+            let (t, y) = (turn.inverse() * g.translation, turn.inverse() * g.closing());
+            assert!((t.z - (4.0 * t.x * t.x - 0.02)).abs() < 1e-9, "{t}");
+            assert!(y.dot(&Vector3::new(1.0, 0.0, 8.0 * t.x)).abs() < 1e-9);
+            assert!(g.width < 0.04, "{}", g.width);
+        }
+    }
+
+    #[test]
+    fn the_chord_of_points_along_an_axis_is_that_axis() {
+        let along_x: Vec<Point3<f64>> = (0..10).map(|i| Point3::new(f64::from(i) * 0.01, 0.0, 0.0)).collect();
+        assert_eq!(chord_angle(&along_x), 0.0);
+        let along_z: Vec<Point3<f64>> = along_x.iter().map(|p| Point3::new(0.0, 0.0, p.x)).collect();
+        assert_eq!(chord_angle(&along_z), std::f64::consts::FRAC_PI_2);
+        assert_eq!(chord_angle(&along_x[..3]), 0.0);
     }
 }

@@ -330,8 +330,18 @@ pub struct NoFeasibleGrasp {
     pub reason: InfeasibleReason,
 }
 
+/// Points at most this high above a known table are the table's, not the
+/// object's, and are left out of the points the generators fit, metres
+/// **(decision)**. RCV keeps the points within its segmentation margin (15 mm)
+/// of a box, and a box that reaches the table brings the table around the
+/// object's foot with it: a bent fruit's parabola fitted through them came out
+/// nearly straight, so the fingers closed obliquely across the fruit and it
+/// slipped. The simulated camera's depth noise on the table is about 1 mm.
+pub const TABLE_POINTS_HEIGHT_M: f64 = 0.004;
+
 /// The aligned frame and candidate grasps (scene frame, unscored, object
-/// index 0) of one object: its family's generator (Alg. 1-3, 6-9).
+/// index 0) of one object: its family's generator (Alg. 1-3, 6-9). With a
+/// `table`, points on it ([`TABLE_POINTS_HEIGHT_M`]) are not the object's.
 ///
 /// # Errors
 ///
@@ -340,11 +350,20 @@ pub struct NoFeasibleGrasp {
 pub fn generate_candidates(
     object: &SceneObject,
     gravity: &Unit<Vector3<f64>>,
+    table: Option<&TablePlane>,
     config: &GoalGraspConfig,
 ) -> Result<(ObjectFrame, Vec<Grasp>), InfeasibleReason> {
     let family = ShapeFamily::of_class(&object.class).ok_or(InfeasibleReason::UnknownClass)?;
     let frame = align_object_frame(&object.bbox, family, gravity)?;
-    let points = frame.points_in_object(&object.points, POINT_MARGIN_M);
+    let off_table: Vec<Point3<f64>>;
+    let object_points = match table {
+        Some(table) => {
+            off_table = object.points.iter().copied().filter(|p| table.height(p) > TABLE_POINTS_HEIGHT_M).collect();
+            &off_table[..]
+        }
+        None => &object.points[..],
+    };
+    let points = frame.points_in_object(object_points, POINT_MARGIN_M);
     let input = GeneratorInput {
         frame: &frame,
         points_in_object: &points,
@@ -391,7 +410,7 @@ pub fn object_grasps(
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_confidence(object.score).map_err(fail)?;
-    let (frame, candidates) = generate_candidates(object, &gravity, config).map_err(fail)?;
+    let (frame, candidates) = generate_candidates(object, &gravity, context.table.as_ref(), config).map_err(fail)?;
     filter_and_score(
         objects,
         index,

@@ -158,6 +158,13 @@ impl ObjectClass {
         size
     }
 
+    /// Whether the mesh is open and hollow (containers with a rim, rings), so
+    /// that a finger can go inside and the gripper hold the wall, however wide
+    /// the object is.
+    pub fn is_hollow(self) -> bool {
+        matches!(self, ObjectClass::Bowl | ObjectClass::Mug | ObjectClass::Cup | ObjectClass::Tape)
+    }
+
     fn is_round_about_z(self) -> bool {
         matches!(
             self,
@@ -519,7 +526,7 @@ mod tests {
     #[test]
     fn containers_and_rings_are_hollow() {
         // A hollow shape encloses far less than its bounding cylinder.
-        for class in [ObjectClass::Bowl, ObjectClass::Mug, ObjectClass::Cup, ObjectClass::Tape] {
+        for class in ObjectClass::ALL.iter().copied().filter(|c| c.is_hollow()) {
             let (min, _) = class.size_range();
             let m = class.mesh(&min, [200, 200, 200]);
             let full = PI * (min.y / 2.0).powi(2) * min.z;

@@ -10,6 +10,7 @@ pub mod clock;
 pub mod collision;
 pub mod depth_noise;
 pub mod grasp_rule;
+pub mod graspable;
 pub mod gripper;
 pub mod hand;
 pub mod kinematics;

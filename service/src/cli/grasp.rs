@@ -326,6 +326,13 @@ pub struct TrialResult {
     pub objects: usize,
     /// Measured occlusion of the target.
     pub occlusion: f64,
+    /// The target's narrowest horizontal width as it rests (its true mesh), metres.
+    pub narrowest_width_m: f64,
+    /// Whether that is wider than the gripper opens: no grasp can hold it,
+    /// and the thesis leaves such objects out of its trials (Table 6.1, '/').
+    /// The trial still runs and is reported; the rates over the targets
+    /// within the gripper leave it out.
+    pub larger_than_gripper: bool,
     /// Whether the target was held after a lift, within the attempts.
     pub success: bool,
     /// Attempts made (the successful one, or all of them).
@@ -476,6 +483,12 @@ pub struct TrialsReport {
     pub overall: Tally,
     /// All trials, success at the first attempt.
     pub first_attempt: Tally,
+    /// The trials whose target is within the gripper (the thesis' trials), success within the attempts.
+    pub within_gripper: Tally,
+    /// The same trials, success at the first attempt.
+    pub within_gripper_first_attempt: Tally,
+    /// Trials whose target is larger than the gripper, per class.
+    pub larger_than_gripper: BTreeMap<String, usize>,
     /// Attempts allowed per trial.
     pub attempts: usize,
     /// The 2D detectors.
@@ -519,6 +532,8 @@ fn one_trial(
         family: target.family().name().into(),
         objects: count,
         occlusion: generated.target_occlusion,
+        narrowest_width_m: robot_io::sim::graspable::narrowest_horizontal_width_m(&target),
+        larger_than_gripper: !robot_io::sim::graspable::fits_gripper(&target, XARM_GRIPPER.stroke_m),
         success: false,
         attempts: 0,
         failure: None,
@@ -702,6 +717,9 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
         method: args.method,
         overall: Tally::default(),
         first_attempt: Tally::default(),
+        within_gripper: Tally::default(),
+        within_gripper_first_attempt: Tally::default(),
+        larger_than_gripper: BTreeMap::new(),
         attempts: args.attempts.max(1),
         detector: args.detector,
         per_class: BTreeMap::new(),
@@ -716,6 +734,12 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
     for t in &trials {
         report.overall.add(t.success);
         report.first_attempt.add(t.success && t.attempts == 1);
+        if t.larger_than_gripper {
+            *report.larger_than_gripper.entry(t.class.clone()).or_default() += 1;
+        } else {
+            report.within_gripper.add(t.success);
+            report.within_gripper_first_attempt.add(t.success && t.attempts == 1);
+        }
         report.per_class.entry(t.class.clone()).or_default().add(t.success);
         report.per_family.entry(t.family.clone()).or_default().add(t.success);
         if let Some(f) = &t.failure {
@@ -752,6 +776,25 @@ pub fn run_grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<()> {
         report.median_rcv_ms,
         report.median_grasp_ms
     );
+    let excluded: usize = report.larger_than_gripper.values().sum();
+    println!(
+        "targets within the gripper (the thesis' trials, Table 6.1): {}/{} held ({:.1}%) within {} attempt(s), {}/{} ({:.1}%) at the first",
+        report.within_gripper.successes,
+        report.within_gripper.trials,
+        100.0 * report.within_gripper.rate(),
+        report.attempts,
+        report.within_gripper_first_attempt.successes,
+        report.within_gripper_first_attempt.trials,
+        100.0 * report.within_gripper_first_attempt.rate(),
+    );
+    if excluded > 0 {
+        let classes: Vec<String> = report.larger_than_gripper.iter().map(|(c, n)| format!("{n} {c}")).collect();
+        println!(
+            "larger than the gripper ({:.0} mm) across every horizontal line, so no grasp can hold them: {excluded} targets ({})",
+            XARM_GRIPPER.stroke_m * 1e3,
+            classes.join(", ")
+        );
+    }
     if !report.skipped_seeds.is_empty() {
         println!("skipped (scene could not be generated): seeds {:?}", report.skipped_seeds);
     }
