@@ -90,16 +90,7 @@ pub fn cluster_directions_on_threads(
     }
 
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut best: Option<(f64, Vec<Vector3<f64>>, Vec<usize>)> = None;
     let mut scratch = vec![0.0f64; units.len()];
-    // Keeps the first run of least cost; a run of zero cost cannot be beaten.
-    let mut consider = |run: (f64, Vec<Vector3<f64>>, Vec<usize>)| -> bool {
-        let perfect = run.0 <= 0.0;
-        if best.as_ref().is_none_or(|(c, _, _)| run.0 < *c) {
-            best = Some(run);
-        }
-        perfect
-    };
     let run_from = |mut centres: Vec<Vector3<f64>>| {
         let mut assignment = vec![0usize; units.len()];
         let cost = lloyd(&units, &mut centres, &mut assignment, iterations);
@@ -109,11 +100,8 @@ pub fn cluster_directions_on_threads(
     // how they are shared among threads.
     let seeds: Vec<Vec<Vector3<f64>>> = (0..RESTARTS).map(|_| seed_plus_plus(&units, k, &mut rng, &mut scratch)).collect();
     let runs = crate::parallel::map_chunks(&seeds, threads, |_, part| part.iter().cloned().map(&run_from).collect::<Vec<_>>());
-    for run in runs.into_iter().flatten() {
-        if consider(run) {
-            break;
-        }
-    }
+    // The first run of least cost.
+    let best = runs.into_iter().flatten().reduce(|kept, run| if run.0 < kept.0 { run } else { kept });
     let Some((_, mut centres, assignment)) = best else {
         return Vec::new();
     };

@@ -26,10 +26,20 @@ pub fn narrowest_horizontal_width_m(object: &SceneObject) -> f64 {
     narrowest_width_2d(&points)
 }
 
-/// Whether a gripper opening to `stroke_m` can close across `object` (or,
-/// when it is hollow, across its wall) as it rests.
-pub fn fits_gripper(object: &SceneObject, stroke_m: f64) -> bool {
-    object.class.is_hollow() || narrowest_horizontal_width_m(object) <= stroke_m
+/// An object's narrowest horizontal width and whether a gripper closes across it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GripperFit {
+    /// [`narrowest_horizontal_width_m`].
+    pub narrowest_width_m: f64,
+    /// Whether a gripper opening to the stroke can close across the object
+    /// (or, when it is hollow, across its wall) as it rests.
+    pub fits: bool,
+}
+
+/// How `object` fits a gripper opening to `stroke_m`.
+pub fn gripper_fit(object: &SceneObject, stroke_m: f64) -> GripperFit {
+    let narrowest_width_m = narrowest_horizontal_width_m(object);
+    GripperFit { narrowest_width_m, fits: object.class.is_hollow() || narrowest_width_m <= stroke_m }
 }
 
 /// The smallest extent of a planar point set along any direction: the minimum,
@@ -114,7 +124,7 @@ mod tests {
             // Lying on its side (rolled a quarter turn about x): the 0.12 edge is now horizontal.
             let lying = object(ObjectClass::LargeBox, Vector3::new(0.20, 0.07, 0.12), std::f64::consts::FRAC_PI_2, 0.0, yaw);
             assert!((narrowest_horizontal_width_m(&lying) - 0.12).abs() < 1e-9, "yaw {yaw}");
-            assert!(fits_gripper(&upright, 0.085) && !fits_gripper(&lying, 0.085));
+            assert!(gripper_fit(&upright, 0.085).fits && !gripper_fit(&lying, 0.085).fits);
         }
     }
 
@@ -122,13 +132,13 @@ mod tests {
     fn a_book_lying_flat_does_not_fit_and_a_cylinder_fits_by_its_diameter() {
         let book = object(ObjectClass::Book, Vector3::new(0.21, 0.14, 0.03), 0.0, 0.0, 0.6);
         assert!((narrowest_horizontal_width_m(&book) - 0.14).abs() < 1e-9);
-        assert!(!fits_gripper(&book, 0.085));
+        assert!(!gripper_fit(&book, 0.085).fits);
         for (diameter, fits) in [(0.08, true), (0.089, false)] {
             let can = object(ObjectClass::LargeCylinder, Vector3::new(diameter, diameter, 0.18), 0.0, 0.0, 0.3);
             let width = narrowest_horizontal_width_m(&can);
             // A polygonal circle: between its inscribed and circumscribed diameters.
             assert!(width <= diameter + 1e-9 && width > diameter * 0.98, "{width}");
-            assert_eq!(fits_gripper(&can, 0.085), fits);
+            assert_eq!(gripper_fit(&can, 0.085).fits, fits);
         }
     }
 
@@ -136,7 +146,7 @@ mod tests {
     fn a_wide_bowl_fits_by_its_wall() {
         let bowl = object(ObjectClass::Bowl, Vector3::new(0.16, 0.16, 0.06), 0.0, 0.0, 0.0);
         assert!(narrowest_horizontal_width_m(&bowl) > 0.15);
-        assert!(fits_gripper(&bowl, 0.085));
+        assert!(gripper_fit(&bowl, 0.085).fits);
     }
 
     #[test]

@@ -52,9 +52,9 @@ pub struct BenchDetectArgs {
     /// The 2D detectors.
     #[arg(long, value_enum, default_value_t = DetectorChoice::Onnx)]
     pub detector: DetectorChoice,
-    /// Threads: sessions per model (one thread each) and RCV's for its geometry, one run of both
-    /// cases for each (comma-separated, so the counts are compared in one run on the
-    /// same machine state); by default `HANDOVER_DETECTOR_THREADS`, else the cores up to 4. The
+    /// Threads: the models' (the camera model's intra-op threads, the pseudo-view model's
+    /// sessions of one thread each) and RCV's for its geometry, one variant per count
+    /// (comma-separated, compared scene by scene in one run); by default `HANDOVER_DETECTOR_THREADS`, else the cores up to 4. The
     /// ground-truth detector runs once, on one thread.
     #[arg(long, value_delimiter = ',')]
     pub threads: Vec<usize>,
@@ -89,7 +89,7 @@ impl Spread {
 pub struct CaseResult {
     /// "one target" or "full scene".
     pub case: String,
-    /// Sessions per model and RCV's geometry threads (1 for the ground-truth detector).
+    /// The models' and RCV's geometry threads (1 for the ground-truth detector).
     pub threads: usize,
     /// The RCV configuration file, or "defaults".
     pub config: String,

@@ -526,14 +526,15 @@ fn one_trial(
     let scene = generated.scene.clone();
     let target = scene.object(TARGET_ID).context("target")?.clone();
     let cell = SimCell::new(scene.clone(), seed);
+    let fit = robot_io::sim::graspable::gripper_fit(&target, XARM_GRIPPER.stroke_m);
     let mut result = TrialResult {
         seed,
         class: target.class.name().into(),
         family: target.family().name().into(),
         objects: count,
         occlusion: generated.target_occlusion,
-        narrowest_width_m: robot_io::sim::graspable::narrowest_horizontal_width_m(&target),
-        larger_than_gripper: !robot_io::sim::graspable::fits_gripper(&target, XARM_GRIPPER.stroke_m),
+        narrowest_width_m: fit.narrowest_width_m,
+        larger_than_gripper: !fit.fits,
         success: false,
         attempts: 0,
         failure: None,
@@ -762,30 +763,31 @@ pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
 /// Runs `handover sim grasp-trials` and prints the tables.
 pub fn run_grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<()> {
     let report = grasp_trials(args)?;
+    // "a/b targets held (r%) within n attempt(s), c/d (s%) at the first"
+    let held = |within: &Tally, first: &Tally| {
+        format!(
+            "{}/{} targets held ({:.1}%) within {} attempt(s), {}/{} ({:.1}%) at the first",
+            within.successes,
+            within.trials,
+            100.0 * within.rate(),
+            report.attempts,
+            first.successes,
+            first.trials,
+            100.0 * first.rate()
+        )
+    };
     println!(
-        "{:?} with {:?} detectors: {}/{} targets held ({:.1}%) within {} attempt(s), {}/{} ({:.1}%) at the first; median RCV {:.1} ms per scene, planning {:.2} ms per target",
+        "{:?} with {:?} detectors: {}; median RCV {:.1} ms per scene, planning {:.2} ms per target",
         report.method,
         report.detector,
-        report.overall.successes,
-        report.overall.trials,
-        100.0 * report.overall.rate(),
-        report.attempts,
-        report.first_attempt.successes,
-        report.first_attempt.trials,
-        100.0 * report.first_attempt.rate(),
+        held(&report.overall, &report.first_attempt),
         report.median_rcv_ms,
         report.median_grasp_ms
     );
     let excluded: usize = report.larger_than_gripper.values().sum();
     println!(
-        "targets within the gripper (the thesis' trials, Table 6.1): {}/{} held ({:.1}%) within {} attempt(s), {}/{} ({:.1}%) at the first",
-        report.within_gripper.successes,
-        report.within_gripper.trials,
-        100.0 * report.within_gripper.rate(),
-        report.attempts,
-        report.within_gripper_first_attempt.successes,
-        report.within_gripper_first_attempt.trials,
-        100.0 * report.within_gripper_first_attempt.rate(),
+        "within the gripper (the thesis' trials, Table 6.1): {}",
+        held(&report.within_gripper, &report.within_gripper_first_attempt)
     );
     if excluded > 0 {
         let classes: Vec<String> = report.larger_than_gripper.iter().map(|(c, n)| format!("{n} {c}")).collect();

@@ -94,8 +94,8 @@ pub fn load_models(camera_model: &Path, view_model: &Path) -> anyhow::Result<Cam
     load_models_with_threads(camera_model, view_model, detector_threads()?)
 }
 
-/// Threads for RCV: sessions per ONNX model, each on one thread, and RCV's
-/// threads for its geometry (`RcvConfig::threads`). `HANDOVER_DETECTOR_THREADS`,
+/// Threads for RCV: the ONNX models' (see [`load_models_with_threads`]) and
+/// RCV's threads for its geometry (`RcvConfig::threads`). `HANDOVER_DETECTOR_THREADS`,
 /// else the machine's cores up to [`DEFAULT_MAX_DETECTOR_THREADS`]. RCV runs
 /// once per task, before the arm moves, so it may use every core; `handover
 /// bench detect --threads` shows what each count buys.
