@@ -123,6 +123,33 @@
 //! a model without the state input, and discounting the noise floor from the
 //! confidence.
 //!
+//! # Learning from denoised transitions (decision, the default)
+//!
+//! Algorithm 5 stores the raw observed transitions. Their state and their
+//! residual target carry the same detection noise, so the model learns a
+//! spurious mean reversion and, on-policy, mixes it up with the effect of its
+//! own action (`transition_denoising` explains and measures it). By default
+//! ([`DeepMpcConfig::denoising_lag`] = 2) each transition is stored two
+//! observations late, with the hand's detections around it smoothed by a
+//! least-squares line over five detections; the plan itself still starts from
+//! the raw latest observation. Measured after 50 handovers (velocity-aware,
+//! tuning seeds 1,000,000-1,000,049):
+//!
+//! - the learned action Jacobian's diagonal went from 0.75-1.28 to 0.84-1.24
+//!   and its largest cross term from 0.34 to 0.19 (the truth: -I, no cross
+//!   terms); its state Jacobian's error from up to 0.10 to 0.03;
+//! - a planner that trusts the model fully (no trust region, full confidence)
+//!   took 2.58 s per handover instead of 10.1 s (the exact dynamics: 2.09 s),
+//!   still too slow to be the default, so the guards stay;
+//! - with the defaults, `deep-mpc` took 2.31 / 2.36 s instead of 2.37 / 2.39 s
+//!   on the two tuning sets (seeds 1,000,000 and 2,000,000); the velocity-aware
+//!   variant hardly changed (2.30 / 2.35 s against 2.30 / 2.36 s).
+//!
+//! Tried and not kept: exploration noise on top of the denoising (10-30 % of a
+//! step: 2.37-2.96 s instead of 2.30 s), more Adam steps per update (2.41 s
+//! with 100), and smaller networks (16 and 32 units: 2.44 / 2.57 s and
+//! 2.37 / 2.38 s).
+//!
 //! # Other decisions
 //!
 //! - **(decision)** Algorithm 5's "for every k steps do a gradient step" is
@@ -137,13 +164,14 @@
 //!   the buffer: learning carries over from one handover to the next;
 //!   [`DeepMpc::forget`] starts learning from scratch.
 
-use nalgebra::Vector3;
+use nalgebra::{Point3, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use super::controller::{ActionLimits, HandoverController, MpcConfigError, Observation, clamp_norm};
 use super::transition_buffer::{Transition, TransitionBuffer};
+use super::transition_denoising::TransitionDenoiser;
 use super::transition_model::{ModelTape, TransitionModel, TransitionModelConfig};
 
 /// Parameters of [`DeepMpc`]; the defaults are Table 7.1's.
@@ -188,6 +216,15 @@ pub struct DeepMpcConfig {
     /// "Velocity-aware variant"); ignored by the plain model.
     #[serde(default)]
     pub hand_rollout: HandRollout,
+    /// Observations on each side over which the hand's detections are smoothed
+    /// before a transition is learned from (`transition_denoising`; 2, five
+    /// detections); 0 learns from the raw observations, as Algorithm 5 does.
+    #[serde(default = "default_denoising_lag")]
+    pub denoising_lag: usize,
+}
+
+fn default_denoising_lag() -> usize {
+    2
 }
 
 /// The hand displacements `d_1..d_{H-1}` fed to a velocity-aware model along the
@@ -234,6 +271,7 @@ impl Default for DeepMpcConfig {
             seed: 0,
             descent: PlanDescent::Waypoints,
             hand_rollout: HandRollout::ConstantVelocity,
+            denoising_lag: default_denoising_lag(),
         }
     }
 }
@@ -289,6 +327,7 @@ const ERROR_SMOOTHING: f64 = 0.2;
 #[derive(Debug, Clone, Copy)]
 struct Pending {
     state: Vector3<f64>,
+    gripper: Point3<f64>,
     hand_displacement: Vector3<f64>,
 }
 
@@ -298,6 +337,9 @@ pub struct DeepMpc {
     config: DeepMpcConfig,
     model: TransitionModel,
     buffer: TransitionBuffer,
+    denoiser: TransitionDenoiser,
+    /// Denoised transitions on their way into the buffer.
+    denoised: Vec<Transition>,
     rng: ChaCha8Rng,
     tapes: Vec<ModelTape>,
     /// The rollout: `states[0..=H]`, `actions[0..H]`, hand displacements `[0..=H]`.
@@ -334,6 +376,8 @@ impl DeepMpc {
             grad_hand: vec![Vector3::zeros(); h + 1],
             grad_actions: vec![Vector3::zeros(); h],
             buffer: TransitionBuffer::new(config.buffer_capacity),
+            denoiser: TransitionDenoiser::new(config.denoising_lag),
+            denoised: Vec::new(),
             rng: ChaCha8Rng::seed_from_u64(config.seed),
             model,
             config,
@@ -356,12 +400,21 @@ impl DeepMpc {
         &self.model
     }
 
+    /// The learned transition model, to change (for experiments that set its
+    /// weights by hand).
+    pub fn model_mut(&mut self) -> &mut TransitionModel {
+        &mut self.model
+    }
+
     /// The experience buffer.
     pub fn buffer(&self) -> &TransitionBuffer {
         &self.buffer
     }
 
-    /// Transitions observed since construction or [`DeepMpc::forget`].
+    /// Transitions learned from (stored in the buffer) since construction or
+    /// [`DeepMpc::forget`]; with denoising, the newest `denoising_lag` of a
+    /// handover join when the detections after them arrive, or at
+    /// [`HandoverController::reset`].
     pub fn transitions_seen(&self) -> u64 {
         self.transitions_seen
     }
@@ -410,6 +463,7 @@ impl DeepMpc {
     pub fn forget(&mut self) {
         self.model.reinitialise();
         self.buffer.clear();
+        self.denoiser = TransitionDenoiser::new(self.config.denoising_lag);
         self.rng = ChaCha8Rng::seed_from_u64(self.config.seed);
         self.transitions_seen = 0;
         self.last_model_loss = None;
@@ -554,10 +608,26 @@ impl DeepMpc {
     }
 }
 
+impl DeepMpc {
+    /// Learns from the denoised transitions waiting in `denoised`: into the
+    /// buffer, and a model update every `k` of them.
+    fn learn_from_denoised(&mut self) {
+        for t in std::mem::take(&mut self.denoised).drain(..) {
+            self.buffer.push(t);
+            self.transitions_seen += 1;
+            if self.transitions_seen % self.config.update_every as u64 == 0 {
+                self.update_model();
+            }
+        }
+    }
+}
+
 impl HandoverController for DeepMpc {
     fn reset(&mut self) {
         self.pending = None;
         self.hand_estimate = None;
+        self.denoiser.flush(&mut self.denoised);
+        self.learn_from_denoised();
     }
 
     fn act(&mut self, observation: &Observation, limits: &ActionLimits) -> Vector3<f64> {
@@ -569,7 +639,7 @@ impl HandoverController for DeepMpc {
         let max_step = limits.max_step_m(dt);
         let s0 = observation.relative_position;
         let d0 = observation.last_hand_displacement.or(self.hand_estimate).unwrap_or_else(Vector3::zeros);
-        self.pending = Some(Pending { state: s0, hand_displacement: d0 });
+        self.pending = Some(Pending { state: s0, gripper: observation.gripper_position, hand_displacement: d0 });
         if max_step <= 0.0 {
             return Vector3::zeros();
         }
@@ -598,11 +668,8 @@ impl HandoverController for DeepMpc {
         } else {
             error
         };
-        self.buffer.push(t);
-        self.transitions_seen += 1;
-        if self.transitions_seen % self.config.update_every as u64 == 0 {
-            self.update_model();
-        }
+        self.denoiser.push(&t, &p.gripper, &next.gripper_position, &mut self.denoised);
+        self.learn_from_denoised();
     }
 }
 
@@ -611,7 +678,7 @@ mod tests {
     use super::*;
     use crate::mpc::controller::test_loop::run_loop;
     use crate::mpc::transition_model::TransitionVariant;
-    use nalgebra::Point3;
+
 
     #[test]
     fn nominal_curvature_is_the_top_eigenvalue_of_the_rollout_hessian() {
@@ -692,8 +759,13 @@ mod tests {
         // And stays there while the model keeps learning.
         let worst_after = d[reached..].iter().cloned().fold(0.0, f64::max);
         assert!(worst_after < 0.005, "drifted to {worst_after} m");
-        assert_eq!(mpc.transitions_seen(), 300);
+        // The last two wait for the detections after them (denoising lag 2) ...
+        assert_eq!(mpc.transitions_seen(), 298);
         assert!(mpc.last_model_loss().is_some());
+        // ... and are learned from, smoothed over what there is, when the handover ends.
+        mpc.reset();
+        assert_eq!(mpc.transitions_seen(), 300);
+        assert_eq!(mpc.buffer().len(), 300);
     }
 
     #[test]

@@ -9,6 +9,7 @@
 //! |---|---|
 //! | 7.2.2, Fig. 7.2, Eqs. 7.4-7.7: the transition model (residual and direct) | [`transition_model`] |
 //! | Alg. 5, Fig. 7.3: the experience buffer `D` | [`transition_buffer`] |
+//! | beyond Alg. 5: the buffer's transitions with the detection noise smoothed out | [`transition_denoising`] |
 //! | 7.2.1, 7.2.3, Alg. 5, Eqs. 7.2-7.3, Table 7.1: Deep-MPC | [`deep_mpc`] |
 //! | 7.3.3, Table 7.2: the PI controller baseline | [`pi_controller`] |
 //! | the loop both run in, and the limits on every action | [`controller`] |
@@ -22,12 +23,14 @@ pub mod controller;
 pub mod deep_mpc;
 pub mod pi_controller;
 pub mod transition_buffer;
+pub mod transition_denoising;
 pub mod transition_model;
 
 pub use controller::{ActionLimits, HandoverController, MpcConfigError, Observation, WorkspaceBox};
 pub use deep_mpc::{DeepMpc, DeepMpcConfig, HandRollout, PlanDescent};
 pub use pi_controller::{PiConfig, PiController};
 pub use transition_buffer::{Transition, TransitionBuffer};
+pub use transition_denoising::TransitionDenoiser;
 pub use transition_model::{
     Adam, InputGradient, Mlp, MlpBatchTape, ModelTape, TransitionModel, TransitionModelConfig, TransitionScales,
     TransitionVariant,
