@@ -31,7 +31,7 @@ fn bench_handover_runs_end_to_end_and_reports_every_field_within_the_cap() {
         "bench",
         "handover",
         "--controller",
-        "deep-mpc,deep-mpc-velocity,pi",
+        "deep-mpc,deep-mpc-velocity,pi,known-dynamics",
         "--trials",
         "2",
         "--seed",
@@ -54,7 +54,7 @@ fn bench_handover_runs_end_to_end_and_reports_every_field_within_the_cap() {
     let cap = report["speed_cap_m_s"].as_f64().expect("cap");
     assert!((cap - 0.20).abs() < 1e-12, "the band's top: {cap}");
     let controllers = report["controllers"].as_array().expect("controllers");
-    assert_eq!(controllers.len(), 3);
+    assert_eq!(controllers.len(), 4);
     for c in controllers {
         let name = c["name"].as_str().expect("name");
         for field in [
@@ -83,6 +83,9 @@ fn bench_handover_runs_end_to_end_and_reports_every_field_within_the_cap() {
     }
     let ratios = report["ratios"].as_array().expect("ratios");
     assert!(ratios.iter().any(|r| r["controller"] == "deep-mpc" && r["baseline"] == "pi" && r["ratio"].is_number()));
+    let headroom = ratios.iter().find(|r| r["controller"] == "known-dynamics").expect("the headroom is reported");
+    assert!(headroom["ratio"].is_number() && headroom["goal_at_most"].is_null(), "no goal for the reference");
+    assert!(stdout.contains("the headroom, no goal"), "{stdout}");
     if font_installed() {
         let img = image::open(&plot).expect("a readable PNG").to_rgb8();
         assert_eq!(img.dimensions(), (1000, 600));

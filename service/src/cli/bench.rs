@@ -137,12 +137,13 @@ impl TrialArgs {
 /// Options of `handover bench handover`.
 #[derive(Debug, Args)]
 pub struct HandoverBenchArgs {
-    /// Controllers to compare (comma-separated): deep-mpc, deep-mpc-velocity, pi, pi-tuned, deep-mpc-velocity-tuned.
+    /// Controllers to compare (comma-separated): deep-mpc, deep-mpc-velocity, pi, pi-tuned,
+    /// deep-mpc-velocity-tuned, and known-dynamics (the headroom: the exact dynamics instead of a learned model).
     #[arg(
         long,
         value_enum,
         value_delimiter = ',',
-        default_value = "deep-mpc,deep-mpc-velocity,pi,pi-tuned,deep-mpc-velocity-tuned"
+        default_value = "deep-mpc,deep-mpc-velocity,pi,pi-tuned,deep-mpc-velocity-tuned,known-dynamics"
     )]
     pub controller: Vec<ControllerKind>,
     /// Evaluation trials per controller (the same trials for each).
@@ -270,10 +271,11 @@ pub struct Ratio {
     pub controller_faster: usize,
     /// Trials where the baseline released earlier.
     pub baseline_faster: usize,
-    /// The goal: the ratio at most this.
-    pub goal_at_most: f64,
+    /// The goal: the ratio at most this; none for the `known-dynamics`
+    /// reference, which shows the headroom.
+    pub goal_at_most: Option<f64>,
     /// Whether the goal is met.
-    pub met: bool,
+    pub met: Option<bool>,
 }
 
 /// The JSON report of `bench handover`.
@@ -383,6 +385,7 @@ fn handover(args: &HandoverBenchArgs) -> anyhow::Result<()> {
                     ..deep_mpc_config(args, &config, DeepMpcConfig::velocity_aware())
                 })
             }
+            ControllerKind::KnownDynamics => ControllerSpec::KnownDynamics,
         };
         let fresh = args.fresh_model && matches!(spec, ControllerSpec::DeepMpc(_));
         sessions.push(run_session(kind.name(), &spec, &config, &seeds, fresh, Recording::default(), traced)?);
@@ -390,15 +393,17 @@ fn handover(args: &HandoverBenchArgs) -> anyhow::Result<()> {
     let ratios = ratios(&sessions, args.pi_kp.is_none_or(|kp| kp == mpc.p_gain_per_s), config.timeout_s);
     print_table(&sessions, &config);
     for r in &ratios {
+        let goal = match (r.goal_at_most, r.met) {
+            (Some(goal), Some(met)) => format!("goal <= {goal:.2}: {}", if met { "met" } else { "NOT met" }),
+            _ => "the headroom, no goal".to_string(),
+        };
         println!(
-            "{} / {}: {:.2} s / {:.2} s = {:.3} (goal <= {:.2}: {}); paired difference {:+.3} +- {:.3} s, faster in {} trials, slower in {}",
+            "{} / {}: {:.2} s / {:.2} s = {:.3} ({goal}); paired difference {:+.3} +- {:.3} s, faster in {} trials, slower in {}",
             r.controller,
             r.baseline,
             r.controller_mean_s,
             r.baseline_mean_s,
             r.ratio,
-            r.goal_at_most,
-            if r.met { "met" } else { "NOT met" },
             r.paired_mean_difference_s,
             r.paired_standard_error_s,
             r.controller_faster,
@@ -465,10 +470,11 @@ fn ratios(sessions: &[SessionResult], pi_is_thesis_style: bool, timeout_s: f64) 
             continue;
         }
         let Some(b) = find(baseline) else { continue };
-        for name in ["deep-mpc", "deep-mpc-velocity", "deep-mpc-velocity-tuned"] {
+        for name in ["deep-mpc", "deep-mpc-velocity", "deep-mpc-velocity-tuned", "known-dynamics"] {
             if baseline == "pi" && name == "deep-mpc-velocity-tuned" {
                 continue; // its P gain is not the thesis-style PI's
             }
+            let goal = (name != "known-dynamics").then_some(goal);
             let Some(c) = find(name) else { continue };
             let ratio = c.summary.mean_handover_time_s / b.summary.mean_handover_time_s;
             let time = |t: &crate::handover_trials::TrialResult| t.handover_time_s.unwrap_or(timeout_s);
@@ -487,7 +493,7 @@ fn ratios(sessions: &[SessionResult], pi_is_thesis_style: bool, timeout_s: f64) 
                 baseline_mean_s: b.summary.mean_handover_time_s,
                 ratio,
                 goal_at_most: goal,
-                met: if goal < 1.0 { ratio < goal } else { ratio <= goal },
+                met: goal.map(|goal| if goal < 1.0 { ratio < goal } else { ratio <= goal }),
             });
         }
     }

@@ -10,7 +10,10 @@
 //! - `deep-mpc-velocity-tuned`: the velocity-aware Deep-MPC with its
 //!   proportional initialiser's gain and its trust radius chosen the same way,
 //!   on the same tuning trials, so that both sides of the fair comparison are
-//!   tuned.
+//!   tuned;
+//! - `known-dynamics`: not a contender but the headroom: the controller that
+//!   Deep-MPC's own cost gives with the *exact* dynamics `s' = s - a + d`
+//!   instead of a learned model, [`KnownDynamics`].
 //!
 //! A session runs one controller over many trials, in order; Deep-MPC keeps what
 //! it learned from one handover to the next (it learns online from scratch at
@@ -18,7 +21,10 @@
 
 use std::thread;
 
-use handover_core::mpc::{DeepMpc, DeepMpcConfig, HandoverController, PiConfig, PiController};
+use handover_core::mpc::{
+    ActionLimits, DeepMpc, DeepMpcConfig, HandoverController, Observation, PiConfig, PiController,
+};
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use super::trial::{Recording, TrialConfig, TrialResult, run_trial};
@@ -37,6 +43,8 @@ pub enum ControllerKind {
     PiTuned,
     /// The velocity-aware Deep-MPC with its P gain and trust radius tuned on the same trials.
     DeepMpcVelocityTuned,
+    /// The reference that knows the dynamics (headroom, not a contender).
+    KnownDynamics,
 }
 
 impl ControllerKind {
@@ -48,6 +56,7 @@ impl ControllerKind {
             ControllerKind::Pi => "pi",
             ControllerKind::PiTuned => "pi-tuned",
             ControllerKind::DeepMpcVelocityTuned => "deep-mpc-velocity-tuned",
+            ControllerKind::KnownDynamics => "known-dynamics",
         }
     }
 }
@@ -60,6 +69,8 @@ pub enum ControllerSpec {
     DeepMpc(DeepMpcConfig),
     /// PI with these gains.
     Pi(PiConfig),
+    /// The exact-dynamics reference.
+    KnownDynamics,
 }
 
 impl ControllerSpec {
@@ -73,8 +84,36 @@ impl ControllerSpec {
         Ok(match self {
             ControllerSpec::DeepMpc(c) => Box::new(DeepMpc::new(c.clone())?),
             ControllerSpec::Pi(c) => Box::new(PiController::new(*c)?),
+            ControllerSpec::KnownDynamics => Box::new(KnownDynamics),
         })
     }
+}
+
+/// What Deep-MPC would do if its model were exact: under `s' = s - a + d`, the
+/// plan cost `sum_h ||s_h||^2` is smallest when the first action takes the whole
+/// observed error and the hand's coming step at once, `a = s + d` (with the
+/// hand's last displacement `d` as the coming one, as the velocity-aware rollout
+/// assumes), within the limits. Measured: the same handover times as Deep-MPC
+/// with its network set to the exact map, at H = 1 to 8.
+///
+/// It is given what no learning controller is (the dynamics), so it is not a
+/// contender: it shows how much faster than PI any controller could be in
+/// these trials.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct KnownDynamics;
+
+impl HandoverController for KnownDynamics {
+    fn reset(&mut self) {}
+
+    fn act(&mut self, observation: &Observation, limits: &ActionLimits) -> Vector3<f64> {
+        if !observation.is_valid() {
+            return Vector3::zeros();
+        }
+        let d = observation.last_hand_displacement.unwrap_or_else(Vector3::zeros);
+        limits.clamp(&(observation.relative_position + d), &observation.gripper_position, observation.dt)
+    }
+
+    fn observe_transition(&mut self, _executed_displacement: &Vector3<f64>, _next: &Observation) {}
 }
 
 /// Handover-time statistics of a session.
@@ -376,4 +415,28 @@ pub fn tune_deep_mpc(
         .min_by(|a, b| a.mean_handover_time_s.total_cmp(&b.mean_handover_time_s))
         .ok_or_else(|| anyhow::anyhow!("no Deep-MPC candidate"))?;
     Ok(MpcSearchResult { best, candidates })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Point3;
+
+    #[test]
+    fn the_known_dynamics_reference_takes_the_error_and_the_hands_step_at_once_within_the_cap() {
+        let limits = ActionLimits::speed_only(0.25);
+        let gripper = Point3::new(0.4, -0.2, 0.3);
+        let mut reference = KnownDynamics;
+        // 2 cm off, the hand moving 1 cm per step along x: a = s + d = (3, 0, 0) cm.
+        let mut observation = Observation::new(Vector3::new(0.02, 0.0, 0.0), gripper, 1.0 / 7.0);
+        observation.last_hand_displacement = Some(Vector3::new(0.01, 0.0, 0.0));
+        let a = reference.act(&observation, &limits);
+        assert!((a - Vector3::new(0.03, 0.0, 0.0)).norm() < 1e-12, "{a}");
+        // 30 cm away: one step at the cap (0.25 m/s x 1/7 s) straight at it.
+        let far = Observation::new(Vector3::new(0.0, 0.3, 0.0), gripper, 1.0 / 7.0);
+        let a = reference.act(&far, &limits);
+        assert!((a - Vector3::new(0.0, 0.25 / 7.0, 0.0)).norm() < 1e-12, "{a}");
+        let invalid = Observation::new(Vector3::new(f64::NAN, 0.0, 0.0), gripper, 1.0 / 7.0);
+        assert_eq!(reference.act(&invalid, &limits), Vector3::zeros());
+    }
 }
