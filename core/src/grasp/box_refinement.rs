@@ -21,9 +21,10 @@
 //!   rim. A mug's handle sits lower than its rim and is left out by the band.
 //!
 //! A fit replaces the box only when it is plausible: enough points, a radius
-//! within [`PLAUSIBLE_RATIO`] of the box's own half extent, and a centre
-//! within the box grown by that radius. Otherwise the box is returned as it
-//! was. Other families are returned unchanged.
+//! within [`PLAUSIBLE_RATIO`] of the box's own half extent
+//! ([`RIM_PLAUSIBLE_RATIO`] for a rim: a mug's box also holds its handle),
+//! and a centre within the box grown by that radius. Otherwise the box is
+//! returned as it was. Other families are returned unchanged.
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 
@@ -42,6 +43,11 @@ pub const RIM_BAND_M: f64 = 0.002;
 pub const MIDDLE_BAND_FRACTION: f64 = 0.08;
 /// A fitted radius must lie within [1 / ratio, ratio] times the box's half extent.
 pub const PLAUSIBLE_RATIO: f64 = 1.5;
+/// The same for a container's rim, whose box may be much wider than the rim
+/// (**decision**): a mug's box holds the handle too, and the symmetric
+/// completion ([`super::box_completion`]) repeats the handle's reach on the
+/// other side, so its half extent reaches 1.5-1.7 times the body's radius.
+pub const RIM_PLAUSIBLE_RATIO: f64 = 2.0;
 
 /// The box refined from `points` (same frame as `bbox`) for `family`, with
 /// `gravity` the "down" direction and `table` the plane the object rests on.
@@ -94,8 +100,8 @@ fn horizontal_half_extent(bbox: &OrientedBox3, frame: &Rotation3<f64>) -> f64 {
         .max(bbox.size.min() / 2.0)
 }
 
-fn plausible(radius: f64, reference: f64) -> bool {
-    radius.is_finite() && reference > 0.0 && radius <= PLAUSIBLE_RATIO * reference && radius >= reference / PLAUSIBLE_RATIO
+fn plausible(radius: f64, reference: f64, ratio: f64) -> bool {
+    radius.is_finite() && reference > 0.0 && radius <= ratio * reference && radius >= reference / ratio
 }
 
 /// Table coordinates of a point: (along u, along u x g, height above the table).
@@ -146,7 +152,11 @@ fn fit_upright(
     let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= lo && q.z <= hi).map(|q| (q.x, q.y)).collect();
     let (cx, cy, radius) = fit_circle(&ring)?;
     let reference = horizontal_half_extent(bbox, frame);
-    if !plausible(radius, reference) {
+    let ratio = match band {
+        Band::Rim => RIM_PLAUSIBLE_RATIO,
+        Band::Middle => PLAUSIBLE_RATIO,
+    };
+    if !plausible(radius, reference, ratio) {
         return None;
     }
     let start = table_coords(&bbox.center, frame, table);
@@ -285,6 +295,33 @@ mod tests {
         assert!((done.center - (axis - Vector3::new(0.0, 0.045, 0.0))).norm() < 1e-6, "{:?}", done.center);
     }
 
+
+    #[test]
+    fn a_mugs_box_grown_around_its_handle_still_gets_the_bodys_rim() {
+        // A mug of body radius 3.7 cm and height 10 cm, axis at x = 0, z = 0.8, its
+        // handle reaching 2.2 cm out along +x below the rim (not in the rim band).
+        let axis = Point3::new(0.0, 0.5, 0.8);
+        let mut points = Vec::new();
+        for i in 0..72 {
+            let a = std::f64::consts::TAU * i as f64 / 72.0;
+            for k in 0..10 {
+                points.push(axis + Vector3::new(0.037 * a.cos(), -0.1 * k as f64 / 9.0, 0.037 * a.sin()));
+            }
+        }
+        for k in 0..20 {
+            let a = std::f64::consts::PI * k as f64 / 19.0 - std::f64::consts::FRAC_PI_2;
+            points.push(axis + Vector3::new(0.037 + 0.022 * a.cos(), -0.05 - 0.03 * a.sin(), 0.0));
+        }
+        // The box after the symmetric completion: the handle's reach on both
+        // sides, 11.8 cm across, 1.6 times the body's radius in half extent.
+        let seen = OrientedBox3 { center: axis - Vector3::new(0.0, 0.05, 0.0), size: Vector3::new(0.118, 0.1, 0.118), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Container, &points, &Vector3::y(), Some(&table()));
+        assert!((done.size.x - 0.074).abs() < 1e-6 && (done.size.z - 0.074).abs() < 1e-6, "the body's rim: {:?}", done.size);
+        let centre_offset = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
+        assert!(centre_offset < 1e-6, "on the body's axis: {:?}", done.center);
+        // With the fruit's ratio the same fit would be refused as implausible.
+        assert!(!plausible(0.037, 0.059, PLAUSIBLE_RATIO) && plausible(0.037, 0.059, RIM_PLAUSIBLE_RATIO));
+    }
 
     #[test]
     fn a_box_floating_just_above_the_table_is_grown_down_onto_it() {
