@@ -400,12 +400,6 @@ impl DeepMpc {
         &self.model
     }
 
-    /// The learned transition model, to change (for experiments that set its
-    /// weights by hand).
-    pub fn model_mut(&mut self) -> &mut TransitionModel {
-        &mut self.model
-    }
-
     /// The experience buffer.
     pub fn buffer(&self) -> &TransitionBuffer {
         &self.buffer
@@ -678,7 +672,6 @@ mod tests {
     use super::*;
     use crate::mpc::controller::test_loop::run_loop;
     use crate::mpc::transition_model::TransitionVariant;
-
 
     #[test]
     fn nominal_curvature_is_the_top_eigenvalue_of_the_rollout_hessian() {
