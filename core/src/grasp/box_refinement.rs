@@ -272,19 +272,25 @@ mod tests {
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table())), seen);
     }
 
+    /// Points on the outer wall of an upright cylinder (gravity +y) whose rim
+    /// circle is centred on `rim_centre`: 72 around, 10 heights from the rim
+    /// down to `height` below it.
+    fn upright_wall(rim_centre: &Point3<f64>, radius: f64, height: f64) -> Vec<Point3<f64>> {
+        (0..72)
+            .flat_map(|i| {
+                let a = std::f64::consts::TAU * i as f64 / 72.0;
+                (0..10).map(move |k| Vector3::new(radius * a.cos(), -height * k as f64 / 9.0, radius * a.sin()))
+            })
+            .map(|offset| rim_centre + offset)
+            .collect()
+    }
+
     #[test]
     fn a_tilted_cup_box_is_stood_up_on_its_rim_circle() {
         // A cup of rim radius 4 cm and height 9 cm on the table, axis at x = 0, z = 0.8:
         // points on the rim band and on the outer wall down to the table.
         let axis = Point3::new(0.0, 0.5, 0.8);
-        let mut points = Vec::new();
-        for i in 0..72 {
-            let a = std::f64::consts::TAU * i as f64 / 72.0;
-            for k in 0..10 {
-                let h = 0.09 * k as f64 / 9.0;
-                points.push(axis + Vector3::new(0.04 * a.cos(), -h, 0.04 * a.sin()));
-            }
-        }
+        let points = upright_wall(&axis, 0.04, 0.09);
         // RCV's box leans 15 degrees and is 1 cm too tall.
         let tilt = Rotation3::from_axis_angle(&Vector3::x_axis(), 0.26);
         let seen = OrientedBox3 { center: axis + Vector3::new(0.003, -0.05, 0.0), size: Vector3::new(0.085, 0.1, 0.085), rotation: tilt };
@@ -295,19 +301,12 @@ mod tests {
         assert!((done.center - (axis - Vector3::new(0.0, 0.045, 0.0))).norm() < 1e-6, "{:?}", done.center);
     }
 
-
     #[test]
     fn a_mugs_box_grown_around_its_handle_still_gets_the_bodys_rim() {
         // A mug of body radius 3.7 cm and height 10 cm, axis at x = 0, z = 0.8, its
         // handle reaching 2.2 cm out along +x below the rim (not in the rim band).
         let axis = Point3::new(0.0, 0.5, 0.8);
-        let mut points = Vec::new();
-        for i in 0..72 {
-            let a = std::f64::consts::TAU * i as f64 / 72.0;
-            for k in 0..10 {
-                points.push(axis + Vector3::new(0.037 * a.cos(), -0.1 * k as f64 / 9.0, 0.037 * a.sin()));
-            }
-        }
+        let mut points = upright_wall(&axis, 0.037, 0.1);
         for k in 0..20 {
             let a = std::f64::consts::PI * k as f64 / 19.0 - std::f64::consts::FRAC_PI_2;
             points.push(axis + Vector3::new(0.037 + 0.022 * a.cos(), -0.05 - 0.03 * a.sin(), 0.0));

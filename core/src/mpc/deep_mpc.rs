@@ -604,15 +604,18 @@ impl DeepMpc {
 
 impl DeepMpc {
     /// Learns from the denoised transitions waiting in `denoised`: into the
-    /// buffer, and a model update every `k` of them.
+    /// buffer, and a model update every `k` of them. The list keeps its
+    /// capacity for the next step.
     fn learn_from_denoised(&mut self) {
-        for t in std::mem::take(&mut self.denoised).drain(..) {
+        let mut ready = std::mem::take(&mut self.denoised);
+        for t in ready.drain(..) {
             self.buffer.push(t);
             self.transitions_seen += 1;
             if self.transitions_seen % self.config.update_every as u64 == 0 {
                 self.update_model();
             }
         }
+        self.denoised = ready;
     }
 }
 

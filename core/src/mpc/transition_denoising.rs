@@ -72,11 +72,6 @@ impl TransitionDenoiser {
         TransitionDenoiser { lag, track: Vec::new(), next_to_emit: 0 }
     }
 
-    /// Observations on each side of a step that its smoothing uses.
-    pub fn lag(&self) -> usize {
-        self.lag
-    }
-
     /// Records that `transition` happened with the gripper at `gripper` before
     /// and at `next_gripper` after it, and writes to `out` every transition
     /// whose smoothing window is now complete. A transition that does not start
