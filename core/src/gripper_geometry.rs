@@ -56,6 +56,16 @@ impl GripperGeometry {
         self.tcp_to_tip_m - self.max_grasp_depth_m
     }
 
+    /// The box around the whole gripper at any opening, from the flange to
+    /// the fingertips and across both fingers at the full stroke (or the
+    /// palm, when it is wider), as pose and half extents in the tool frame.
+    pub fn envelope_in_tool(&self) -> (Isometry3<f64>, Vector3<f64>) {
+        let across = (0.5 * self.finger_width_m).max(0.5 * self.palm_size_m[0]);
+        let closing = (0.5 * self.stroke_m + self.finger_thickness_m).max(0.5 * self.palm_size_m[1]);
+        let (top, bottom) = (-self.flange_to_tcp_m, self.tcp_to_tip_m);
+        (Isometry3::translation(0.0, 0.0, 0.5 * (top + bottom)), Vector3::new(across, closing, 0.5 * (bottom - top)))
+    }
+
     /// Centres of the two finger pads' inner faces at opening `width_m`
     /// (first at -y, second at +y).
     pub fn pad_centers_in_tool(&self, width_m: f64) -> [Point3<f64>; 2] {

@@ -51,6 +51,7 @@ pub mod grasp_pose;
 pub mod gripper_collision;
 pub mod scene_grasps;
 pub mod stability_score;
+pub mod unrefined_box;
 
 use nalgebra::{Point3, Unit, Vector3};
 use rand::{Rng, SeedableRng};
@@ -69,6 +70,7 @@ pub use scene_grasps::{
     RejectionCounts, SceneContext, SceneObject, generate_candidates, match_scene, object_grasps, scene_grasps,
 };
 pub use stability_score::{DEFAULT_ALPHA, StabilityTerms, stability, stability_terms};
+pub use unrefined_box::unrefined_object_box;
 
 /// How densely the generators sample, as one budget per object.
 ///

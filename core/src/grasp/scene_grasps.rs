@@ -142,6 +142,13 @@ pub struct GoalGraspConfig {
     pub max_grasps: Option<usize>,
     /// Mode 1's scene-change IoU threshold.
     pub scene_change_iou: f64,
+    /// When no candidate passes every filter, fall back to those that only
+    /// Eq. 6.4 dropped and the gripper collision check clears **(decision,
+    /// beyond the thesis)**. Eq. 6.4 stands in for the gripper's bulk with a
+    /// fixed clearance around the grasp point; in clutter (a mug between two
+    /// bottles) it can drop every candidate although the real fingers fit.
+    /// Grasps that pass Eq. 6.4 always come first. Needs `check_collisions`.
+    pub near_neighbour_fallback: bool,
 }
 
 impl Default for GoalGraspConfig {
@@ -154,6 +161,7 @@ impl Default for GoalGraspConfig {
             stability_alpha: DEFAULT_ALPHA,
             max_grasps: None,
             scene_change_iou: DEFAULT_SCENE_CHANGE_IOU,
+            near_neighbour_fallback: true,
         }
     }
 }
@@ -183,6 +191,14 @@ pub struct RejectionCounts {
     pub unreachable: usize,
     /// Kept.
     pub kept: usize,
+    /// Of the kept ones, those that Eq. 6.4 had dropped (they are counted in
+    /// `too_close` as well) and the collision check cleared: kept only
+    /// because no grasp passed every filter
+    /// ([`GoalGraspConfig::near_neighbour_fallback`]).
+    pub kept_near_neighbour: usize,
+    /// Other detections left out of the obstacles because their boxes hold
+    /// the target's own points ([`holds_the_points`]).
+    pub neighbours_holding_the_target: usize,
 }
 
 impl RejectionCounts {
@@ -211,7 +227,7 @@ impl std::fmt::Display for RejectionCounts {
             f,
             "{} generated: {} wider than the gripper, {} approaching from below, {} too low, \
              {} too close to another object, {} colliding ({} with the table, {} with the target, {} with another object), \
-             {} unreachable, {} kept",
+             {} unreachable, {} kept{}",
             self.generated,
             self.too_wide,
             self.approach_from_below,
@@ -222,8 +238,17 @@ impl std::fmt::Display for RejectionCounts {
             self.collision_with_target,
             self.collision_with_other_object,
             self.unreachable,
-            self.kept
-        )
+            self.kept,
+            if self.kept_near_neighbour > 0 {
+                format!(" ({} of them closer to another object than Eq. 6.4 allows, cleared by the collision check)", self.kept_near_neighbour)
+            } else {
+                String::new()
+            }
+        )?;
+        if self.neighbours_holding_the_target > 0 {
+            write!(f, "; {} other detection(s) holding the target's own points left out of the obstacles", self.neighbours_holding_the_target)?;
+        }
+        Ok(())
     }
 }
 
@@ -460,20 +485,42 @@ pub(crate) fn filter_and_score(
         return Err(fail(InfeasibleReason::TooWideForGripper { narrowest_width_m, max_width_m }));
     }
 
+    let table = context
+        .table
+        .or_else(|| TablePlane::under_boxes(objects.iter().map(|o| &o.bbox).filter(|b| finite_box(b)), &gravity));
+    let target_points: Vec<Point3<f64>> = match &table {
+        Some(table) => object.points.iter().copied().filter(|p| table.height(p) > TABLE_POINTS_HEIGHT_M).collect(),
+        None => object.points.clone(),
+    };
+    let mut ignored_neighbours = 0;
     let others: Vec<(usize, &OrientedBox3)> = objects
         .iter()
         .enumerate()
         .filter(|(i, o)| *i != index && finite_box(&o.bbox))
+        .filter(|(_, o)| {
+            let holds_target = holds_the_points(&o.bbox, &target_points);
+            ignored_neighbours += usize::from(holds_target);
+            !holds_target
+        })
         .map(|(i, o)| (i, &o.bbox))
         .collect();
-    let table = context
-        .table
-        .or_else(|| TablePlane::under_boxes(objects.iter().map(|o| &o.bbox).filter(|b| finite_box(b)), &gravity));
     let world =
         config.check_collisions.then(|| CollisionWorld::new(config.collision, table, others.iter().copied(), target));
 
-    let mut counts = RejectionCounts { generated: candidates.len(), ..RejectionCounts::default() };
+    let mut counts = RejectionCounts {
+        generated: candidates.len(),
+        neighbours_holding_the_target: ignored_neighbours,
+        ..RejectionCounts::default()
+    };
     let mut feasible = Vec::with_capacity(candidates.len());
+    // Candidates only Eq. 6.4 dropped, for the fallback; checked for collisions only if it is needed.
+    let mut too_close = Vec::new();
+    let score = |mut grasp: Grasp| {
+        grasp.object = index;
+        grasp.score = stability(&grasp, &object.bbox, config.stability_alpha) * object.score;
+        grasp
+    };
+    let collision_free = |g: &Grasp| world.as_ref().is_none_or(|w| w.check(g).is_ok());
     for mut grasp in candidates {
         if let Some(table) = &table {
             grasp = fit_depth_to_table(&grasp, table, &config.collision);
@@ -483,20 +530,47 @@ pub(crate) fn filter_and_score(
             .check(&grasp, &object.bbox, others.iter().copied(), &gravity)
             .and_then(|()| world.as_ref().map_or(Ok(()), |w| w.check(&grasp).map_err(Rejection::Collision)));
         match verdict {
-            Ok(()) => {
-                grasp.object = index;
-                grasp.score = stability(&grasp, &object.bbox, config.stability_alpha) * object.score;
-                feasible.push(grasp);
+            Ok(()) => feasible.push(score(grasp)),
+            Err(rejection) => {
+                if matches!(rejection, Rejection::TooClose { .. }) {
+                    too_close.push(grasp);
+                }
+                counts.count(&rejection);
             }
-            Err(rejection) => counts.count(&rejection),
         }
     }
-    feasible.sort_by(|a, b| b.score.total_cmp(&a.score));
 
+    let mut grasps = reachable_best_first(feasible, context, config, reach, &mut counts);
+    // The fallback needs the real gripper geometry to stand in for Eq. 6.4.
+    if grasps.is_empty() && config.near_neighbour_fallback && world.is_some() {
+        let cleared: Vec<Grasp> = too_close.into_iter().filter(collision_free).map(score).collect();
+        // Counted once, as too close: their reachability does not add to `unreachable`.
+        grasps = reachable_best_first(cleared, context, config, reach, &mut RejectionCounts::default());
+        counts.kept_near_neighbour = grasps.len();
+    }
+    counts.kept = grasps.len();
+    if grasps.is_empty() {
+        return Err(fail(InfeasibleReason::AllRejected { counts: Box::new(counts) }));
+    }
+    Ok(ObjectGrasps { object: index, class: object.class.clone(), family, grasps, counts })
+}
+
+/// The scored grasps sorted best first and kept where the arm reaches both
+/// the pre-grasp and the grasp, at most [`GoalGraspConfig::max_grasps`] of
+/// them; the unreachable ones are counted. Inverse kinematics is the
+/// expensive test, so it runs last and stops once enough grasps are kept.
+fn reachable_best_first(
+    mut scored: Vec<Grasp>,
+    context: &SceneContext,
+    config: &GoalGraspConfig,
+    reach: &dyn Reachability,
+    counts: &mut RejectionCounts,
+) -> Vec<Grasp> {
+    scored.sort_by(|a, b| b.score.total_cmp(&a.score));
     let gripper = &config.collision.gripper;
     let limit = config.max_grasps.unwrap_or(usize::MAX);
-    let mut grasps = Vec::with_capacity(feasible.len().min(limit));
-    for grasp in feasible {
+    let mut grasps = Vec::with_capacity(scored.len().min(limit));
+    for grasp in scored {
         if grasps.len() >= limit {
             break;
         }
@@ -508,11 +582,29 @@ pub(crate) fn filter_and_score(
             counts.count(&Rejection::Unreachable);
         }
     }
-    counts.kept = grasps.len();
-    if grasps.is_empty() {
-        return Err(fail(InfeasibleReason::AllRejected { counts: Box::new(counts) }));
+    grasps
+}
+
+/// A detection whose box holds at least this fraction of the target's seen
+/// points (those off the table) is not an obstacle to the target's grasps.
+pub const HOLDS_TARGET_FRACTION: f64 = 0.2;
+/// Fewest seen target points for [`holds_the_points`] to judge.
+pub const HOLDS_TARGET_MIN_POINTS: usize = 20;
+
+/// Whether `neighbour` holds at least [`HOLDS_TARGET_FRACTION`] of the
+/// target's seen `points` **(decision, beyond the thesis)**. Two solid objects
+/// cannot share that space, so such a box is the target seen twice under
+/// another name (RCV's 3D NMS is per class, 5.2.4: a mug also detected as a
+/// tape), or a box RCV could not refine, which spans its whole frustum, or one
+/// that merges the target with its neighbour. As an obstacle it would drop
+/// every grasp of the target (Eq. 6.4 measures the distance to it as 0).
+/// With fewer than [`HOLDS_TARGET_MIN_POINTS`] points nothing is judged.
+pub fn holds_the_points(neighbour: &OrientedBox3, points: &[Point3<f64>]) -> bool {
+    if points.len() < HOLDS_TARGET_MIN_POINTS {
+        return false;
     }
-    Ok(ObjectGrasps { object: index, class: object.class.clone(), family, grasps, counts })
+    let inside = points.iter().filter(|p| neighbour.contains(p)).count();
+    inside as f64 >= HOLDS_TARGET_FRACTION * points.len() as f64
 }
 
 /// Least height of the gripper above the table at the grasp, metres.
@@ -834,6 +926,67 @@ mod tests {
             // No grasp enters from the +x face next to the wall.
             assert!(grasp.translation.x < 0.03 - 1e-9 || grasp.approach().x > -0.5);
         }
+    }
+
+    #[test]
+    fn grasps_only_eq_6_4_drops_are_a_fallback_behind_those_that_pass_it() {
+        let target = resting("medicine_box", 0.0, Vector3::new(0.06, 0.05, 0.04));
+        // A neighbour 30 cm away: no gripper part can reach it.
+        let far = resting("apple", 0.3, Vector3::repeat(0.07));
+        let objects = [target, far];
+        let strict = |th2_clearance_m| GoalGraspConfig {
+            filters: FilterConfig { th2_clearance_m, ..FilterConfig::default() },
+            ..GoalGraspConfig::default()
+        };
+        // TH2 of a metre: Eq. 6.4 drops every candidate, the collision check clears them.
+        let fallback = object_grasps(&objects, 0, &context(), &strict(1.0), &AnyPoseReachable).expect("fallback");
+        let c = fallback.counts;
+        assert!(c.kept > 0 && c.kept_near_neighbour == c.kept, "{c}");
+        assert!(c.too_close >= c.kept && c.to_string().contains("closer to another object than Eq. 6.4 allows"), "{c}");
+        // Without the fallback, or without the collision check that must stand in for Eq. 6.4: no grasp.
+        let off = GoalGraspConfig { near_neighbour_fallback: false, ..strict(1.0) };
+        let err = object_grasps(&objects, 0, &context(), &off, &AnyPoseReachable).expect_err("all too close");
+        assert!(matches!(err.reason, InfeasibleReason::AllRejected { ref counts } if counts.too_close > 0 && counts.kept == 0));
+        let unchecked = GoalGraspConfig { check_collisions: false, ..strict(1.0) };
+        assert!(object_grasps(&objects, 0, &context(), &unchecked, &AnyPoseReachable).is_err());
+        // A TH2 that only some candidates pass: those are the grasps, none from the fallback.
+        let some = strict(0.25);
+        let passing = object_grasps(&objects, 0, &context(), &some, &AnyPoseReachable).expect("some pass");
+        assert_eq!(passing.counts.kept_near_neighbour, 0);
+        assert!(passing.counts.too_close > 0);
+        for grasp in &passing.grasps {
+            assert!(crate::grasp::filters::distance_to_box(&grasp.translation, &objects[1].bbox) > 0.25);
+        }
+    }
+
+    #[test]
+    fn a_second_detection_holding_the_targets_points_is_not_an_obstacle() {
+        // An apple seen from the camera (its front half's points), and the same
+        // apple detected a second time as a tape, with a box 1 cm larger.
+        let apple = resting("apple", 0.0, Vector3::repeat(0.07));
+        let centre = apple.bbox.center;
+        let points: Vec<Point3<f64>> = (0..200)
+            .map(|i| {
+                let (a, b) = (f64::from(i % 20) / 20.0 * std::f64::consts::PI, f64::from(i / 20) / 10.0 * std::f64::consts::PI);
+                centre + 0.035 * Vector3::new(a.cos() * b.sin(), -b.cos(), -a.sin() * b.sin())
+            })
+            .collect();
+        let apple = apple.with_points(points.clone());
+        let twin = SceneObject::new("tape", 0.4, OrientedBox3 { size: Vector3::repeat(0.08), ..apple.bbox });
+        assert!(holds_the_points(&twin.bbox, &points));
+        let found = object_grasps(&[apple.clone(), twin.clone()], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable)
+            .expect("the twin does not block the apple");
+        assert_eq!(found.counts.neighbours_holding_the_target, 1);
+        assert!(found.counts.to_string().contains("holding the target's own points"));
+        // Judged as an obstacle, the twin would drop every grasp (Eq. 6.4 measures 0 to it).
+        let as_obstacle = object_grasps(&[SceneObject { points: Vec::new(), ..apple.clone() }, twin], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable);
+        assert!(as_obstacle.is_err());
+        // A neighbour beside the apple holds none of its points and stays an obstacle.
+        let beside = resting("medicine_box", 0.07, Vector3::new(0.05, 0.1, 0.05));
+        assert!(!holds_the_points(&beside.bbox, &points));
+        let next_to = object_grasps(&[apple, beside], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable).expect("apple");
+        assert_eq!(next_to.counts.neighbours_holding_the_target, 0);
+        assert!(next_to.counts.too_close + next_to.counts.collision_with_other_object > 0);
     }
 
     #[test]

@@ -12,10 +12,11 @@ use handover_core::grasp::{
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{refine_box_with_points, rest_on_table};
+use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
-use crate::robot::perception::{Perception, SimPerception};
+use crate::robot::perception::{Perception, SimPerception, detection_points};
 use handover_core::{BoxRecord, CameraIntrinsics, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use robot_io::arm::{Arm, Gripper, MotionLimits};
@@ -71,14 +72,15 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
     detections
         .iter()
         .map(|d| {
-            let points: Vec<Point3<f64>> = d
-                .pixels
-                .iter()
-                .filter_map(|&(u, v)| {
-                    let z = frame.depth_m.get(u, v);
-                    (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
-                })
-                .collect();
+            let points = detection_points(frame, d);
+            // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points.
+            let unrefined = (!d.converged && d.steps == 0)
+                .then(|| Unit::try_new(context.gravity, 1e-12))
+                .flatten()
+                .and_then(|down| unrefined_object_box(&points, &Point3::origin(), &down, context.table.as_ref()));
+            if let Some(rebuilt) = unrefined {
+                return SceneObject::new(d.class.clone(), d.score, rebuilt).with_points(points);
+            }
             let completed = ShapeFamily::of_class(&d.class)
                 .map(|family| {
                     let symmetric = complete_symmetric_box(&d.box_in_camera, family, &Point3::origin(), &context.gravity);
@@ -549,7 +551,8 @@ fn one_trial(
     // Detects and plans on a frame of the cell as it is now.
     let mut perception = SimPerception::with_detectors(cell.clone(), models.cloned(), rcv_config(None, Some(&base_from_camera))?);
     let mut perceive_and_plan = |result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
-        let perceived = perception.perceive()?;
+        let mut perceived = perception.perceive()?;
+        perceived.drop_own_gripper(&(base_from_camera.inverse() * cell.arm().tool_pose()?));
         let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         let start = Instant::now();
         let planned = plan(args.method, &objects, target.class.name(), &context, kinematics);

@@ -10,10 +10,13 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::Context;
+use nalgebra::{Isometry3, Point3};
 use handover_core::RgbdFrame;
 use handover_core::detector2d::Detector2d;
 use handover_core::onnx_detector::{CameraAndViewDetectors, OnnxDetectorConfig};
+use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::rcv::ground_truth_detector::GroundTruthDetector;
+use handover_core::rcv::own_gripper::is_own_gripper;
 use handover_core::rcv::recursion::{Detection3d, Rcv, RcvConfig};
 use robot_io::camera::RgbdCamera;
 use robot_io::sim::cell::SimCell;
@@ -27,6 +30,34 @@ pub struct Perceived {
     pub detections: Vec<Detection3d>,
     /// Time RCV took, ms.
     pub rcv_ms: f64,
+}
+
+impl Perceived {
+    /// The camera-frame points of a detection's segmented pixels (those with a valid depth).
+    pub fn points_of(&self, detection: &Detection3d) -> Vec<Point3<f64>> {
+        detection_points(&self.frame, detection)
+    }
+
+    /// Drops the detections that are the robot's own gripper, with the tool
+    /// at `camera_from_tool` ([`handover_core::rcv::own_gripper`]); returns how many.
+    pub fn drop_own_gripper(&mut self, camera_from_tool: &Isometry3<f64>) -> usize {
+        let before = self.detections.len();
+        let frame = &self.frame;
+        self.detections.retain(|d| !is_own_gripper(&detection_points(frame, d), camera_from_tool, &XARM_GRIPPER));
+        before - self.detections.len()
+    }
+}
+
+/// The camera-frame points of a detection's segmented pixels in `frame` (those with a valid depth).
+pub fn detection_points(frame: &RgbdFrame, detection: &Detection3d) -> Vec<Point3<f64>> {
+    detection
+        .pixels
+        .iter()
+        .filter_map(|&(u, v)| {
+            let z = frame.depth_m.get(u, v);
+            (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
+        })
+        .collect()
 }
 
 /// A source of 3D detections.

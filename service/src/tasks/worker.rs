@@ -287,10 +287,14 @@ impl Worker {
 
     /// Perceive: RCV on a fresh frame; the target is the best detection of the class (and colour).
     fn perceive(&mut self, task: &Task) -> anyhow::Result<Step<(Perceived, usize)>> {
-        let perceived = match self.station.perception.perceive() {
+        let mut perceived = match self.station.perception.perceive() {
             Ok(p) => p,
             Err(error) => return Ok(Err(Ending::Failed(format!("The camera view could not be used: {error:#}.")))),
         };
+        // The gripper in view is the robot's own, not an object on the table.
+        if let Ok(base_from_tool) = self.station.arm.tool_pose() {
+            perceived.drop_own_gripper(&(self.station.geometry.base_from_camera.inverse() * base_from_tool));
+        }
         let candidates: Vec<usize> = (0..perceived.detections.len()).filter(|i| perceived.detections[*i].class == task.item.class).collect();
         self.update_view(&perceived, None);
         if candidates.is_empty() {
