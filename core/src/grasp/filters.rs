@@ -20,7 +20,9 @@
 //!   The thesis discretises points on the boxes' surfaces; the exact
 //!   point-to-box distance is used here (its limit, and cheaper). A point
 //!   inside another box is at distance 0. TH2 = [`DEFAULT_TH2_M`] = 2 cm,
-//!   about a finger's width.
+//!   about a finger's width. When it drops every candidate, the scene
+//!   algorithm falls back to those the gripper collision check clears
+//!   ([`super::GoalGraspConfig::near_neighbour_fallback`]).
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 

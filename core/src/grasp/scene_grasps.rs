@@ -27,6 +27,16 @@
 //!   class are grasped, fresh on every request, with every other detection
 //!   as an obstacle. The cache is neither read nor written.
 //!
+//! # Obstacles
+//!
+//! Every other detection is an obstacle (Eq. 6.4 and the collision check),
+//! except one whose box holds the target's own seen points
+//! ([`holds_the_points`]): two solid objects cannot share that space, so such
+//! a box is the target detected twice or a box that spans it. When Eq. 6.4
+//! drops every candidate, those it alone dropped are kept if the gripper
+//! collision check clears them ([`GoalGraspConfig::near_neighbour_fallback`]);
+//! [`RejectionCounts`] says how many of each.
+//!
 //! # Bad input
 //!
 //! Never an empty success: an unknown class, a degenerate box, an invalid
@@ -597,8 +607,9 @@ pub const HOLDS_TARGET_MIN_POINTS: usize = 20;
 /// another name (RCV's 3D NMS is per class, 5.2.4: a mug also detected as a
 /// tape), or a box RCV could not refine, which spans its whole frustum, or one
 /// that merges the target with its neighbour. As an obstacle it would drop
-/// every grasp of the target (Eq. 6.4 measures the distance to it as 0).
-/// With fewer than [`HOLDS_TARGET_MIN_POINTS`] points nothing is judged.
+/// every grasp of the target (Eq. 6.4 measures the distance to it as 0), so
+/// the scene algorithm leaves it out. With fewer than
+/// [`HOLDS_TARGET_MIN_POINTS`] points nothing is judged.
 pub fn holds_the_points(neighbour: &OrientedBox3, points: &[Point3<f64>]) -> bool {
     if points.len() < HOLDS_TARGET_MIN_POINTS {
         return false;
@@ -978,7 +989,7 @@ mod tests {
             .expect("the twin does not block the apple");
         assert_eq!(found.counts.neighbours_holding_the_target, 1);
         assert!(found.counts.to_string().contains("holding the target's own points"));
-        // Judged as an obstacle, the twin would drop every grasp (Eq. 6.4 measures 0 to it).
+        // Judged as an obstacle (the apple without points), the twin would drop every grasp (Eq. 6.4 measures 0 to it).
         let as_obstacle = object_grasps(&[SceneObject { points: Vec::new(), ..apple.clone() }, twin], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable);
         assert!(as_obstacle.is_err());
         // A neighbour beside the apple holds none of its points and stays an obstacle.
