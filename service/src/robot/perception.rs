@@ -33,11 +33,6 @@ pub struct Perceived {
 }
 
 impl Perceived {
-    /// The camera-frame points of a detection's segmented pixels (those with a valid depth).
-    pub fn points_of(&self, detection: &Detection3d) -> Vec<Point3<f64>> {
-        detection_points(&self.frame, detection)
-    }
-
     /// Drops the detections that are the robot's own gripper, with the tool
     /// at `camera_from_tool` ([`handover_core::rcv::own_gripper`]); returns how many.
     pub fn drop_own_gripper(&mut self, camera_from_tool: &Isometry3<f64>) -> usize {
@@ -197,6 +192,7 @@ fn run_rcv(frame: RgbdFrame, image_detector: &dyn Detector2d, view_detector: &dy
 #[cfg(test)]
 mod tests {
     use super::*;
+    use robot_io::arm::Arm;
     use robot_io::sim::catalog::ObjectClass;
     use robot_io::sim::scene_generator::{SceneRequest, generate};
 
@@ -221,6 +217,20 @@ mod tests {
         let mut perception = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models/ load (run scripts/setup.sh for ONNX Runtime)");
         let perceived = perception.perceive().expect("perceives");
         assert!(perceived.detections.iter().any(|d| d.class == "large_cylinder"), "{:?}", perceived.detections);
+
+        // The gripper hangs in the top of the image at the home pose; whatever the
+        // models call it, after the self-filter nothing is reported where it is.
+        let cell = SimCell::new(generate(&request).expect("scene").scene, 4);
+        let camera_from_tool = cell.scene_now().camera.base_from_camera.inverse() * cell.arm().tool_pose().expect("pose");
+        let mut perceived = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models").perceive().expect("perceives");
+        let on_gripper = |p: &Perceived| {
+            p.detections.iter().filter(|d| is_own_gripper(&detection_points(&p.frame, d), &camera_from_tool, &XARM_GRIPPER)).count()
+        };
+        let before = (perceived.detections.len(), on_gripper(&perceived));
+        assert!(before.1 > 0, "the models report the gripper as an object: {:?}", perceived.detections);
+        assert_eq!(perceived.drop_own_gripper(&camera_from_tool), before.1);
+        assert_eq!((perceived.detections.len(), on_gripper(&perceived)), (before.0 - before.1, 0));
+        assert!(perceived.detections.iter().any(|d| d.class == "large_cylinder"), "the object stays: {:?}", perceived.detections);
 
         let missing = SimPerception::with_models(SimCell::new(generate(&request).expect("scene").scene, 4), Path::new("nowhere.onnx"), &view, RcvConfig::default());
         let message = format!("{:#}", missing.err().expect("a missing model is an error"));
