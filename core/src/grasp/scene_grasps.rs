@@ -46,6 +46,8 @@
 //! Neighbours whose boxes are not finite cannot be placed and are left out of
 //! the obstacles.
 
+use std::borrow::Cow;
+
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use thiserror::Error;
 
@@ -374,6 +376,15 @@ pub struct NoFeasibleGrasp {
 /// slipped. The simulated camera's depth noise on the table is about 1 mm.
 pub const TABLE_POINTS_HEIGHT_M: f64 = 0.004;
 
+/// The points higher than [`TABLE_POINTS_HEIGHT_M`] above `table` (all of
+/// them without a table).
+fn points_off_table<'a>(points: &'a [Point3<f64>], table: Option<&TablePlane>) -> Cow<'a, [Point3<f64>]> {
+    match table {
+        Some(table) => points.iter().copied().filter(|p| table.height(p) > TABLE_POINTS_HEIGHT_M).collect(),
+        None => Cow::Borrowed(points),
+    }
+}
+
 /// The aligned frame and candidate grasps (scene frame, unscored, object
 /// index 0) of one object: its family's generator (Alg. 1-3, 6-9). With a
 /// `table`, points on it ([`TABLE_POINTS_HEIGHT_M`]) are not the object's.
@@ -390,15 +401,7 @@ pub fn generate_candidates(
 ) -> Result<(ObjectFrame, Vec<Grasp>), InfeasibleReason> {
     let family = ShapeFamily::of_class(&object.class).ok_or(InfeasibleReason::UnknownClass)?;
     let frame = align_object_frame(&object.bbox, family, gravity)?;
-    let off_table: Vec<Point3<f64>>;
-    let object_points = match table {
-        Some(table) => {
-            off_table = object.points.iter().copied().filter(|p| table.height(p) > TABLE_POINTS_HEIGHT_M).collect();
-            &off_table[..]
-        }
-        None => &object.points[..],
-    };
-    let points = frame.points_in_object(object_points, POINT_MARGIN_M);
+    let points = frame.points_in_object(&points_off_table(&object.points, table), POINT_MARGIN_M);
     let input = GeneratorInput {
         frame: &frame,
         points_in_object: &points,
@@ -498,28 +501,19 @@ pub(crate) fn filter_and_score(
     let table = context
         .table
         .or_else(|| TablePlane::under_boxes(objects.iter().map(|o| &o.bbox).filter(|b| finite_box(b)), &gravity));
-    let target_points: Vec<Point3<f64>> = match &table {
-        Some(table) => object.points.iter().copied().filter(|p| table.height(p) > TABLE_POINTS_HEIGHT_M).collect(),
-        None => object.points.clone(),
-    };
-    let mut ignored_neighbours = 0;
-    let others: Vec<(usize, &OrientedBox3)> = objects
+    let target_points = points_off_table(&object.points, table.as_ref());
+    let (holding_the_target, others): (Vec<_>, Vec<(usize, &OrientedBox3)>) = objects
         .iter()
         .enumerate()
         .filter(|(i, o)| *i != index && finite_box(&o.bbox))
-        .filter(|(_, o)| {
-            let holds_target = holds_the_points(&o.bbox, &target_points);
-            ignored_neighbours += usize::from(holds_target);
-            !holds_target
-        })
         .map(|(i, o)| (i, &o.bbox))
-        .collect();
+        .partition(|(_, b)| holds_the_points(b, &target_points));
     let world =
         config.check_collisions.then(|| CollisionWorld::new(config.collision, table, others.iter().copied(), target));
 
     let mut counts = RejectionCounts {
         generated: candidates.len(),
-        neighbours_holding_the_target: ignored_neighbours,
+        neighbours_holding_the_target: holding_the_target.len(),
         ..RejectionCounts::default()
     };
     let mut feasible = Vec::with_capacity(candidates.len());
@@ -530,7 +524,6 @@ pub(crate) fn filter_and_score(
         grasp.score = stability(&grasp, &object.bbox, config.stability_alpha) * object.score;
         grasp
     };
-    let collision_free = |g: &Grasp| world.as_ref().is_none_or(|w| w.check(g).is_ok());
     for mut grasp in candidates {
         if let Some(table) = &table {
             grasp = fit_depth_to_table(&grasp, table, &config.collision);
@@ -552,8 +545,8 @@ pub(crate) fn filter_and_score(
 
     let mut grasps = reachable_best_first(feasible, context, config, reach, &mut counts);
     // The fallback needs the real gripper geometry to stand in for Eq. 6.4.
-    if grasps.is_empty() && config.near_neighbour_fallback && world.is_some() {
-        let cleared: Vec<Grasp> = too_close.into_iter().filter(collision_free).map(score).collect();
+    if let Some(world) = world.as_ref().filter(|_| grasps.is_empty() && config.near_neighbour_fallback) {
+        let cleared: Vec<Grasp> = too_close.into_iter().filter(|g| world.check(g).is_ok()).map(score).collect();
         // Counted once, as too close: their reachability does not add to `unreachable`.
         grasps = reachable_best_first(cleared, context, config, reach, &mut RejectionCounts::default());
         counts.kept_near_neighbour = grasps.len();

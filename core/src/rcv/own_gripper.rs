@@ -15,6 +15,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use crate::gripper_geometry::GripperGeometry;
+use crate::oriented_box::OrientedBox3;
 
 /// How far around the gripper's envelope a point still counts as the gripper's, metres.
 pub const OWN_GRIPPER_MARGIN_M: f64 = 0.015;
@@ -28,15 +29,13 @@ pub fn fraction_on_gripper(points_in_camera: &[Point3<f64>], camera_from_tool: &
         return 0.0;
     }
     let (tool_from_envelope, half) = gripper.envelope_in_tool();
-    let envelope_from_camera = (camera_from_tool * tool_from_envelope).inverse();
-    let reach = half + Vector3::repeat(OWN_GRIPPER_MARGIN_M);
-    let on = points_in_camera
-        .iter()
-        .filter(|p| {
-            let local = envelope_from_camera * *p;
-            (0..3).all(|i| local[i].abs() <= reach[i])
-        })
-        .count();
+    let camera_from_envelope = camera_from_tool * tool_from_envelope;
+    let envelope = OrientedBox3 {
+        center: Point3::from(camera_from_envelope.translation.vector),
+        size: 2.0 * (half + Vector3::repeat(OWN_GRIPPER_MARGIN_M)),
+        rotation: camera_from_envelope.rotation.to_rotation_matrix(),
+    };
+    let on = points_in_camera.iter().filter(|p| envelope.contains(p)).count();
     on as f64 / points_in_camera.len() as f64
 }
 
