@@ -239,7 +239,7 @@ impl std::fmt::Display for RejectionCounts {
             f,
             "{} generated: {} wider than the gripper, {} approaching from below, {} too low, \
              {} too close to another object, {} colliding ({} with the table, {} with the target, {} with another object), \
-             {} unreachable, {} kept{}",
+             {} unreachable, {} kept",
             self.generated,
             self.too_wide,
             self.approach_from_below,
@@ -250,13 +250,11 @@ impl std::fmt::Display for RejectionCounts {
             self.collision_with_target,
             self.collision_with_other_object,
             self.unreachable,
-            self.kept,
-            if self.kept_near_neighbour > 0 {
-                format!(" ({} of them closer to another object than Eq. 6.4 allows, cleared by the collision check)", self.kept_near_neighbour)
-            } else {
-                String::new()
-            }
+            self.kept
         )?;
+        if self.kept_near_neighbour > 0 {
+            write!(f, " ({} of them closer to another object than Eq. 6.4 allows, cleared by the collision check)", self.kept_near_neighbour)?;
+        }
         if self.neighbours_holding_the_target > 0 {
             write!(f, "; {} other detection(s) holding the target's own points left out of the obstacles", self.neighbours_holding_the_target)?;
         }
@@ -517,7 +515,9 @@ pub(crate) fn filter_and_score(
         ..RejectionCounts::default()
     };
     let mut feasible = Vec::with_capacity(candidates.len());
-    // Candidates only Eq. 6.4 dropped, for the fallback; checked for collisions only if it is needed.
+    // Candidates only Eq. 6.4 dropped, kept for the fallback where it can run; checked for
+    // collisions only if it is needed.
+    let fallback_possible = config.near_neighbour_fallback && world.is_some();
     let mut too_close = Vec::new();
     let score = |mut grasp: Grasp| {
         grasp.object = index;
@@ -535,7 +535,7 @@ pub(crate) fn filter_and_score(
         match verdict {
             Ok(()) => feasible.push(score(grasp)),
             Err(rejection) => {
-                if matches!(rejection, Rejection::TooClose { .. }) {
+                if fallback_possible && matches!(rejection, Rejection::TooClose { .. }) {
                     too_close.push(grasp);
                 }
                 counts.count(&rejection);
@@ -545,7 +545,7 @@ pub(crate) fn filter_and_score(
 
     let mut grasps = reachable_best_first(feasible, context, config, reach, &mut counts);
     // The fallback needs the real gripper geometry to stand in for Eq. 6.4.
-    if let Some(world) = world.as_ref().filter(|_| grasps.is_empty() && config.near_neighbour_fallback) {
+    if let Some(world) = world.as_ref().filter(|_| grasps.is_empty() && fallback_possible) {
         let cleared: Vec<Grasp> = too_close.into_iter().filter(|g| world.check(g).is_ok()).map(score).collect();
         // Counted once, as too close: their reachability does not add to `unreachable`.
         grasps = reachable_best_first(cleared, context, config, reach, &mut RejectionCounts::default());
