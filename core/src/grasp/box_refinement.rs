@@ -16,7 +16,16 @@
 //! - **Sphere** (apple, lemon, grapefruit): the band within
 //!   [`MIDDLE_BAND_FRACTION`] of the height around mid-height, where a fruit
 //!   is widest. Fruit is not a sphere (flattened, pointed, dimpled), so a
-//!   sphere fit would miss the widest circle the fingers close on.
+//!   sphere fit would miss the widest circle the fingers close on. A circle
+//!   through the seen half of an elongated fruit's section (a lemon lying
+//!   down) is as wide as the fruit is long and centred up to 2 cm behind it,
+//!   so where the top of the fruit is seen all round, the centre is its
+//!   apex instead: the highest point of a paraboloid through the cap (the
+//!   points within [`CAP_FRACTION`] of the height under the top; a fruit
+//!   resting on the table has its highest point over its centre). About
+//!   that centre an ellipse is fitted to the band (the known centre makes the
+//!   seen half as good as the whole), and its axes become the box's
+//!   horizontal axes and edges.
 //! - **Container** (bowl, cup, mug): the points within [`RIM_BAND_M`] of the
 //!   rim. A mug's handle sits lower than its rim and is left out by the band.
 //!
@@ -151,6 +160,10 @@ fn fit_upright(
     };
     let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= lo && q.z <= hi).map(|q| (q.x, q.y)).collect();
     let (cx, cy, radius) = fit_circle(&ring)?;
+    let (cx, cy, radius) = match band {
+        Band::Middle => recentre_on_apex(&local, top, &ring, (cx, cy, radius)),
+        Band::Rim => (cx, cy, radius),
+    };
     let reference = horizontal_half_extent(bbox, frame);
     let ratio = match band {
         Band::Rim => RIM_PLAUSIBLE_RATIO,
@@ -164,7 +177,102 @@ fn fit_upright(
         return None;
     }
     let center = from_table_coords(&Vector3::new(cx, cy, top / 2.0), frame, table);
+    if band == Band::Middle {
+        let centred: Vec<(f64, f64)> = ring.iter().map(|(x, y)| (x - cx, y - cy)).collect();
+        if let Some((major, minor, angle)) = fit_centred_ellipse(&centred) {
+            if plausible(major, reference, ratio) && plausible(minor, reference, ratio) {
+                let m = frame.matrix();
+                let g = m.column(1).into_owned();
+                let e1 = m.column(0) * angle.cos() + m.column(2) * angle.sin();
+                let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[e1, g, e1.cross(&g)]));
+                return Some(OrientedBox3 { center, size: Vector3::new(2.0 * major, top, 2.0 * minor), rotation });
+            }
+        }
+    }
     Some(OrientedBox3 { center, size: Vector3::new(2.0 * radius, top, 2.0 * radius), rotation: *frame })
+}
+
+/// The ellipse a x^2 + b x y + c y^2 = 1 centred on the origin through 2D
+/// points (least squares; a known centre makes a half-seen ellipse as good as
+/// a whole one): its half axes (major, minor) and the major axis' angle from x.
+pub fn fit_centred_ellipse(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
+    if points.len() < MIN_FIT_POINTS / 3 {
+        return None;
+    }
+    let mut normal = Matrix3::zeros();
+    let mut rhs = Vector3::zeros();
+    for (x, y) in points {
+        let basis = Vector3::new(x * x, x * y, y * y);
+        normal += basis * basis.transpose();
+        rhs += basis;
+    }
+    let k = normal.cholesky()?.solve(&rhs);
+    let form = nalgebra::Matrix2::new(k.x, k.y / 2.0, k.y / 2.0, k.z);
+    let eigen = form.symmetric_eigen();
+    let (i_major, i_minor) = if eigen.eigenvalues[0] <= eigen.eigenvalues[1] { (0, 1) } else { (1, 0) };
+    let (l_major, l_minor) = (eigen.eigenvalues[i_major], eigen.eigenvalues[i_minor]);
+    if l_major <= 0.0 || l_minor <= 0.0 {
+        return None;
+    }
+    let axis = eigen.eigenvectors.column(i_major);
+    Some((1.0 / l_major.sqrt(), 1.0 / l_minor.sqrt(), axis.y.atan2(axis.x)))
+}
+
+/// The cap of a fruit its apex is fitted to: the points within this fraction of its height under the top.
+pub const CAP_FRACTION: f64 = 0.3;
+
+/// The circle recentred on the fruit's apex where the cap allows it.
+fn recentre_on_apex(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circle: (f64, f64, f64)) -> (f64, f64, f64) {
+    let (cx, cy, radius) = circle;
+    let cap: Vec<Vector3<f64>> = local.iter().filter(|q| q.z >= top * (1.0 - CAP_FRACTION)).copied().collect();
+    let Some((ax, ay)) = fit_apex(&cap, (cx, cy)) else { return circle };
+    if (ax - cx).hypot(ay - cy) > radius || !surrounded(&cap, (ax, ay)) {
+        return circle;
+    }
+    let mut distances: Vec<f64> = ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect();
+    distances.sort_by(f64::total_cmp);
+    let r = distances[((distances.len() - 1) as f64 * 0.9).round() as usize];
+    (ax, ay, r)
+}
+
+/// The cap must reach at least this fraction as far on each side of a fitted
+/// apex as on the other (along both horizontal axes).
+pub const MIN_SIDE_BALANCE: f64 = 0.4;
+
+/// Whether the cap's points reach out on every side of `apex`: a cap seen on
+/// one side only (a camera level with the fruit) puts the apex of its
+/// paraboloid where a sphere's is not.
+fn surrounded(cap: &[Vector3<f64>], apex: (f64, f64)) -> bool {
+    let balanced = |coordinate: &dyn Fn(&Vector3<f64>) -> f64, at: f64| {
+        let (lo, hi) = cap.iter().map(coordinate).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+        let (below, above) = (at - lo, hi - at);
+        below > 0.0 && above > 0.0 && below.min(above) >= MIN_SIDE_BALANCE * below.max(above)
+    };
+    balanced(&|q| q.x, apex.0) && balanced(&|q| q.y, apex.1)
+}
+
+/// The horizontal position of the highest point of the paraboloid
+/// z = c0 + c1 x + c2 y + c3 x^2 + c4 x y + c5 y^2 through the cap's points.
+pub fn fit_apex(cap: &[Vector3<f64>], about: (f64, f64)) -> Option<(f64, f64)> {
+    if cap.len() < MIN_FIT_POINTS {
+        return None;
+    }
+    let mut normal = nalgebra::Matrix6::<f64>::zeros();
+    let mut rhs = nalgebra::Vector6::<f64>::zeros();
+    for q in cap {
+        let (x, y) = (q.x - about.0, q.y - about.1);
+        let basis = nalgebra::Vector6::new(1.0, x, y, x * x, x * y, y * y);
+        normal += basis * basis.transpose();
+        rhs += basis * q.z;
+    }
+    let c = normal.cholesky()?.solve(&rhs);
+    let hessian = nalgebra::Matrix2::new(2.0 * c[3], c[4], c[4], 2.0 * c[5]);
+    // A cap: curved down in every direction.
+    if !(hessian.trace() < 0.0 && hessian.determinant() > 0.0) {
+        return None;
+    }
+    let v = hessian.lu().solve(&nalgebra::Vector2::new(-c[1], -c[2]))?;
+    Some((v.x + about.0, v.y + about.1))
 }
 
 /// The least-squares circle through 2D points (Kasa's algebraic fit): centre and radius.
@@ -266,10 +374,90 @@ mod tests {
         // at least 4 cm x cos(asin(0.16)) = 3.95 cm; the fit averages them.
         assert!((done.center - centre).norm() < 1e-3, "{:?}", done.center);
         assert!((done.size.y - 0.08).abs() < 1e-3 && (done.size.x - 0.08).abs() < 1e-3, "{:?}", done.size);
-        assert_eq!(done.size.x, done.size.z);
+        assert!((done.size.x - done.size.z).abs() < 1e-3, "round: {:?}", done.size);
         // Without a table, or for boxes, nothing changes.
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), None), seen);
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table())), seen);
+    }
+
+    /// The points a camera at the origin sees of an ellipsoid lying on the
+    /// table (camera y = 0.5) at depth 0.5, 45 degrees under the camera: half
+    /// axes 4.2 cm along a horizontal direction turned `yaw` from x, 2.8 cm
+    /// across it and 2.8 cm up.
+    fn seen_lemon(yaw: f64) -> (Point3<f64>, Vector3<f64>, Vec<Point3<f64>>) {
+        let centre = Point3::new(0.02, 0.5 - 0.028, 0.5);
+        let long = Vector3::new(yaw.cos(), 0.0, yaw.sin());
+        let across = Vector3::new(-yaw.sin(), 0.0, yaw.cos());
+        let (a, b, c) = (0.042, 0.028, 0.028);
+        let mut points = Vec::new();
+        for i in 0..120 {
+            let polar = std::f64::consts::PI * (i as f64 + 0.5) / 120.0;
+            for j in 0..240 {
+                let azimuth = std::f64::consts::TAU * j as f64 / 240.0;
+                let (u, v, w) = (polar.sin() * azimuth.cos(), polar.sin() * azimuth.sin(), polar.cos());
+                let p = centre + long * (a * u) + across * (b * v) - Vector3::y() * (c * w);
+                // The outward normal of the ellipsoid, against the line of sight.
+                let normal = long * (u / a) + across * (v / b) - Vector3::y() * (w / c);
+                if normal.dot(&(Point3::origin() - p)) > 0.0 {
+                    points.push(p);
+                }
+            }
+        }
+        (centre, long, points)
+    }
+
+    #[test]
+    fn a_lemon_seen_from_above_gets_its_centre_from_its_apex_and_its_axes_from_an_ellipse() {
+        for yaw_deg in [0.0, 30.0, 75.0, 120.0] {
+            let yaw = f64::to_radians(yaw_deg);
+            let (centre, long, points) = seen_lemon(yaw);
+            // The detector's box: upright, round and off by a few millimetres.
+            let seen = OrientedBox3 { center: centre + Vector3::new(0.004, 0.0, 0.006), size: Vector3::new(0.08, 0.056, 0.08), rotation: Rotation3::identity() };
+            let done = refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), Some(&table()));
+            assert!((done.center - centre).norm() < 1.5e-3, "yaw {yaw_deg}: {:?}", done.center);
+            assert!((done.size - Vector3::new(0.084, 0.056, 0.056)).abs().max() < 2e-3, "yaw {yaw_deg}: {:?}", done.size);
+            let axis = done.rotation.matrix().column(0).into_owned();
+            assert!(axis.dot(&long).abs() > 3f64.to_radians().cos(), "yaw {yaw_deg}: {axis:?}");
+            // A circle through the same seen half of the widest section sits behind the fruit.
+            let frame = upright_frame(&seen, &Vector3::y());
+            let ring: Vec<(f64, f64)> = points
+                .iter()
+                .map(|p| table_coords(p, &frame, &table()))
+                .filter(|q| (q.z - 0.028).abs() < 0.0045)
+                .map(|q| (q.x, q.y))
+                .collect();
+            let (cx, cy, _) = fit_circle(&ring).expect("circle");
+            let at = table_coords(&centre, &frame, &table());
+            assert!((cx - at.x).hypot(cy - at.y) > 4e-3, "yaw {yaw_deg}: the circle's centre is off");
+        }
+    }
+
+    #[test]
+    fn the_apex_of_a_paraboloid_cap_and_a_centred_half_ellipse_are_recovered() {
+        let mut cap = Vec::new();
+        for i in 0..15 {
+            for j in 0..15 {
+                let (x, y) = (-0.01 + 0.003 * f64::from(i), -0.04 + 0.003 * f64::from(j));
+                cap.push(Vector3::new(x, y, 0.05 - 3.0 * (x - 0.01) * (x - 0.01) - 5.0 * (y + 0.02) * (y + 0.02) + 0.5 * (x - 0.01) * (y + 0.02)));
+            }
+        }
+        let (ax, ay) = fit_apex(&cap, (0.0, 0.0)).expect("apex");
+        assert!((ax - 0.01).abs() < 1e-9 && (ay + 0.02).abs() < 1e-9, "{ax} {ay}");
+        // A bowl (curved up) has no apex.
+        let bowl: Vec<Vector3<f64>> = cap.iter().map(|q| Vector3::new(q.x, q.y, -q.z)).collect();
+        assert!(fit_apex(&bowl, (0.0, 0.0)).is_none());
+        // Half of an ellipse with half axes 4 and 2.5 cm, its major axis at 30 degrees.
+        let turn = 30f64.to_radians();
+        let half: Vec<(f64, f64)> = (0..30)
+            .map(|i| {
+                let t = std::f64::consts::PI * f64::from(i) / 29.0 - 0.3;
+                let (u, v) = (0.04 * t.cos(), 0.025 * t.sin());
+                (u * turn.cos() - v * turn.sin(), u * turn.sin() + v * turn.cos())
+            })
+            .collect();
+        let (major, minor, angle) = fit_centred_ellipse(&half).expect("ellipse");
+        assert!((major - 0.04).abs() < 1e-9 && (minor - 0.025).abs() < 1e-9, "{major} {minor}");
+        assert!((angle.tan() - turn.tan()).abs() < 1e-9, "{}", angle.to_degrees());
     }
 
     /// Points on the outer wall of an upright cylinder (gravity +y) whose rim

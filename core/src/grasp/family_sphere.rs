@@ -5,14 +5,27 @@
 //! from it to the centre; the closing direction is X x gravity; width and
 //! depth are the diameter and the radius.
 //!
-//! The sphere is centred on the box with r = min(edges)/2. Alg. 2 takes the
+//! The sphere is centred on the box. **(decision, beyond Alg. 2)** Where
+//! Alg. 2 takes r = min(edges)/2, the box is read as the ellipsoid it
+//! bounds: for a ball's box (all edges equal) that is the same sphere, while
+//! a flattened apple or a lemon lying down keeps its width and length (the
+//! refinement, [`super::box_refinement`], puts the box's horizontal axes
+//! along the fruit's). The grasp point is on the ellipsoid along the sampled
+//! direction, the width the ellipsoid's extent along the closing direction,
+//! the depth from the surface point's distance to the centre. Off its axes an
+//! elongated fruit's surface does not face the fingers and it slips, so for
+//! a box whose horizontal edges differ by more than [`ELONGATED_RATIO`] the
+//! approaches lie in the two vertical planes through its horizontal axes,
+//! where X x gravity runs along the other axis. Alg. 2 takes the
 //! object frame's y as gravity; here gravity is used directly, so the box's
 //! axis order does not matter. An approach parallel to gravity (straight down
-//! or up) has no X x gravity; it closes along the object frame's x instead.
-//! The depth is capped at the gripper's maximum depth.
+//! or up) has no X x gravity; it closes along the narrower horizontal axis
+//! instead. The depth is capped at the gripper's maximum depth.
 //!
 //! Sampling: `candidates_per_object` points on a Fibonacci sphere (evenly
-//! spread, deterministic), one pose each.
+//! spread, deterministic), one pose each; for an elongated fruit a quarter of
+//! them in each of the four vertical half-planes, from the table's level up
+//! to nearly straight down.
 
 use nalgebra::{Point3, Vector3};
 
@@ -21,27 +34,96 @@ use super::{GeneratorInput, Grasp, round_side_depth};
 /// Candidate grasps in the object frame (Alg. 2).
 pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let h = input.frame.half_extents;
-    let r = h.x.min(h.y).min(h.z);
     let n = input.density.candidates_per_object.max(1);
-    let golden_angle = std::f64::consts::PI * (3.0 - 5f64.sqrt());
     let gravity = input.gravity_in_object.into_inner();
-    let mut grasps = Vec::with_capacity(n);
-    for i in 0..n {
-        let v = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-        let ring = (1.0 - v * v).max(0.0).sqrt();
-        let phi = golden_angle * i as f64;
-        let direction = Vector3::new(ring * phi.cos(), v, ring * phi.sin());
-        let p = Point3::from(direction * r);
+    let directions = if elongated(&h, &gravity) { principal_plane_directions(&gravity, n) } else { fibonacci_directions(n) };
+    let mut grasps = Vec::with_capacity(directions.len());
+    for direction in directions {
         let approach = -direction;
         let mut closing = approach.cross(&gravity);
         if closing.norm() < 1e-6 {
-            closing = approach.cross(&Vector3::x());
+            closing = narrowest_horizontal_axis(&h, &gravity);
         }
-        if let Some(g) = Grasp::from_axes(&approach, &closing, p, 2.0 * r, round_side_depth(r, input.max_depth_m)) {
+        // The fruit's surface along the direction, and its extent across the fingers.
+        let to_surface = surface_distance(&h, &direction);
+        let p = Point3::from(direction * to_surface);
+        let width = extent_along(&h, &closing.normalize());
+        if let Some(g) = Grasp::from_axes(&approach, &closing, p, width, round_side_depth(to_surface, input.max_depth_m)) {
             grasps.push(g);
         }
     }
     grasps
+}
+
+/// Horizontal half axes differing by more than this ratio make a fruit elongated.
+pub const ELONGATED_RATIO: f64 = 1.1;
+
+/// The two object axes most across gravity.
+fn horizontal_axes(gravity: &Vector3<f64>) -> [usize; 2] {
+    let mut axes = [0, 1, 2];
+    axes.sort_by(|a, b| gravity[*a].abs().total_cmp(&gravity[*b].abs()));
+    [axes[0], axes[1]]
+}
+
+/// Whether the box's horizontal edges differ by more than [`ELONGATED_RATIO`].
+fn elongated(h: &Vector3<f64>, gravity: &Vector3<f64>) -> bool {
+    let [a, b] = horizontal_axes(gravity);
+    h[a].max(h[b]) > ELONGATED_RATIO * h[a].min(h[b])
+}
+
+/// The unit object axis along the box's narrower horizontal edge.
+fn narrowest_horizontal_axis(h: &Vector3<f64>, gravity: &Vector3<f64>) -> Vector3<f64> {
+    let [a, b] = horizontal_axes(gravity);
+    let i = if h[a] <= h[b] { a } else { b };
+    let mut e = Vector3::zeros();
+    e[i] = 1.0;
+    e
+}
+
+/// Evenly spread directions on the unit sphere (a Fibonacci lattice).
+fn fibonacci_directions(n: usize) -> Vec<Vector3<f64>> {
+    let golden_angle = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    (0..n)
+        .map(|i| {
+            let v = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let ring = (1.0 - v * v).max(0.0).sqrt();
+            let phi = golden_angle * i as f64;
+            Vector3::new(ring * phi.cos(), v, ring * phi.sin())
+        })
+        .collect()
+}
+
+/// Directions in the two vertical planes through the horizontal axes of an
+/// elongated fruit, from the table's level up to the top: an approach in one
+/// plane closes along the other axis, so the fingers meet the fruit where its
+/// surface faces them.
+fn principal_plane_directions(gravity: &Vector3<f64>, n: usize) -> Vec<Vector3<f64>> {
+    let up = -gravity.normalize();
+    let [a, b] = horizontal_axes(gravity);
+    let per_side = (n / 4).max(1);
+    let mut out = Vec::with_capacity(4 * per_side);
+    for axis in [a, b] {
+        for sign in [-1.0, 1.0] {
+            let mut e = Vector3::zeros();
+            e[axis] = sign;
+            for elevation in super::bin_centres(0.0, std::f64::consts::FRAC_PI_2, per_side) {
+                out.push(e * elevation.cos() + up * elevation.sin());
+            }
+        }
+    }
+    out
+}
+
+/// The distance from the centre of the ellipsoid with half axes `h` to its
+/// surface along the unit `direction`.
+fn surface_distance(h: &Vector3<f64>, direction: &Vector3<f64>) -> f64 {
+    1.0 / direction.component_div(h).norm()
+}
+
+/// The extent of the ellipsoid with half axes `h` along the unit `direction`
+/// (twice its support distance).
+fn extent_along(h: &Vector3<f64>, direction: &Vector3<f64>) -> f64 {
+    2.0 * direction.component_mul(h).norm()
 }
 
 #[cfg(test)]
@@ -56,7 +138,7 @@ mod tests {
         let f = ObjectFrame {
             family: ShapeFamily::Sphere,
             scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.04, 0.035, 0.045),
+            half_extents: Vector3::new(0.035, 0.035, 0.035),
         };
         let gravity = Unit::new_normalize(Vector3::new(0.0, 0.9, 0.3));
         let input = GeneratorInput {
@@ -83,5 +165,40 @@ mod tests {
                 assert!(g.closing().dot(&gravity).abs() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn an_elongated_fruit_is_grasped_on_its_ellipsoid_and_closed_along_its_axes() {
+        // A lemon lying along x: half axes 4.2 cm, 2.8 cm up, 2.8 cm across.
+        let h = Vector3::new(0.042, 0.028, 0.028);
+        let f = ObjectFrame { family: ShapeFamily::Sphere, scene_from_object: Isometry3::identity(), half_extents: h };
+        let input = GeneratorInput {
+            frame: &f,
+            points_in_object: &[],
+            gravity_in_object: Vector3::y_axis(),
+            max_depth_m: 0.04,
+            density: SamplingDensity { candidates_per_object: 300, seed: 0 },
+        };
+        let grasps = generate(&input);
+        assert_eq!(grasps.len(), 300);
+        let (mut along_length, mut across_length) = (0, 0);
+        for g in &grasps {
+            let t = g.translation.coords;
+            assert!((t.component_div(&h).norm() - 1.0).abs() < 1e-12, "on the surface: {t}");
+            assert!(t.cross(&g.approach()).norm() < 1e-12, "towards the centre");
+            assert!(g.approach().y >= 0.0, "never from below");
+            let c = g.closing();
+            if c.x.abs() > 1.0 - 1e-12 {
+                // Across the fruit's length: 8.4 cm.
+                assert!((g.width - 0.084).abs() < 1e-12);
+                along_length += 1;
+            } else {
+                assert!(c.z.abs() > 1.0 - 1e-12, "along an axis: {c}");
+                assert!((g.width - 0.056).abs() < 1e-12);
+                across_length += 1;
+            }
+        }
+        // From the ends (and straight down) the fingers close across the fruit; from its sides, along it.
+        assert!(across_length >= 150 && along_length > 0, "{across_length} {along_length}");
     }
 }
