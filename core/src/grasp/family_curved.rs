@@ -121,6 +121,8 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let chord_from_object = object_from_chord.inverse();
     let points_in_chord: Vec<Point3<f64>> = input.points_in_object.iter().map(|p| chord_from_object * p).collect();
     let curve = fit_quadratic(&points_in_chord).unwrap_or(Quadratic { a: 0.0, b: 0.0, c: 0.0 });
+    let up_in_chord = chord_from_object * -input.gravity_in_object.into_inner();
+    let curve = fit_ridge(&points_in_chord, &up_in_chord, &curve).unwrap_or(curve);
     let (x_lo, x_hi) = if points_in_chord.len() >= MIN_FIT_POINTS {
         points_in_chord.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.x), hi.max(p.x)))
     } else {
@@ -146,6 +148,98 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
         }
     }
     grasps
+}
+
+/// The slices of points along the chord a ridge point is fitted in, metres.
+pub const RIDGE_SLICE_M: f64 = 0.015;
+/// A slice's ridge is fitted to its points within this fraction of the
+/// object's thickness under the slice's top.
+pub const RIDGE_CAP_FRACTION: f64 = 0.25;
+/// Fewest points in a slice's cap for a ridge point.
+pub const MIN_RIDGE_SLICE_POINTS: usize = 8;
+/// Fewest ridge points for the ridge's curve.
+pub const MIN_RIDGE_SLICES: usize = MIN_FIT_POINTS;
+/// The thickness axis must be within this cosine of the vertical for a ridge.
+pub const RIDGE_VERTICAL_COS: f64 = 0.9;
+
+/// The object's curve from its ridge **(decision, beyond Alg. 6)**: the
+/// quadratic through the highest line along the fruit's top, or `None` where
+/// the fruit does not lie flat (its thickness axis y not vertical) or too few
+/// slices give a ridge point.
+///
+/// The least-squares curve through all the points is biased towards the
+/// camera: one view sees the far side of the fruit only down to its
+/// silhouette, and how much of it it sees changes as the fruit bends, so at
+/// the bend the curve's normal is off by 4-11 degrees, where a flat pad
+/// holds a banana only within 6-9 degrees of it. A fruit lying on the table
+/// has its highest line over its centreline whatever the camera sees of its
+/// sides, and the camera sees it from above. In each slice across the chord
+/// ([`RIDGE_SLICE_M`]) the points within [`RIDGE_CAP_FRACTION`] of the
+/// thickness under the top, straightened along `prior`'s slope, get a
+/// parabola in height across the fruit; its vertex is the ridge point.
+pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Quadratic) -> Option<Quadratic> {
+    let up = up.try_normalize(1e-12)?;
+    if up.y.abs() < RIDGE_VERTICAL_COS || points_in_chord.len() < MIN_FIT_POINTS {
+        return None;
+    }
+    let height = |p: &Point3<f64>| p.y * up.y.signum();
+    let (lo_h, hi_h) = points_in_chord.iter().map(height).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+    let cap_depth = RIDGE_CAP_FRACTION * (hi_h - lo_h);
+    let (x_lo, x_hi) = points_in_chord.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.x), hi.max(p.x)));
+    let slices = ((x_hi - x_lo) / RIDGE_SLICE_M).floor().max(1.0) as usize;
+    let mut ridge = Vec::with_capacity(slices);
+    for centre in super::bin_centres(x_lo, x_hi, slices) {
+        let slope = prior.slope(centre);
+        let slice: Vec<(f64, f64)> = points_in_chord
+            .iter()
+            .filter(|p| (p.x - centre).abs() <= RIDGE_SLICE_M / 2.0)
+            .map(|p| (p.z - slope * (p.x - centre), height(p)))
+            .collect();
+        let Some(top) = slice.iter().map(|(_, h)| *h).reduce(f64::max) else { continue };
+        let cap: Vec<(f64, f64)> = slice.into_iter().filter(|(_, h)| *h >= top - cap_depth).collect();
+        if cap.len() < MIN_RIDGE_SLICE_POINTS {
+            continue;
+        }
+        if let Some(vertex) = symmetric_vertex(&cap) {
+            ridge.push(Point3::new(centre, 0.0, vertex));
+        }
+    }
+    if ridge.len() < MIN_RIDGE_SLICES {
+        return None;
+    }
+    fit_quadratic(&ridge)
+}
+
+/// Refits of [`symmetric_vertex`]'s window.
+pub const VERTEX_REFITS: usize = 3;
+
+/// The vertex of a cap's profile (points (across, height)): the highest point
+/// of a parabola through them, refitted [`VERTEX_REFITS`] times to the points
+/// within the widest window about the last vertex that the points fill on
+/// both sides. A cap seen further down one side than the other would pull a
+/// single fit's vertex that way (a section is no parabola); a window
+/// symmetric about the vertex does not, for any symmetric section. `None`
+/// where the profile is not curved down or its vertex leaves the points.
+pub fn symmetric_vertex(cap: &[(f64, f64)]) -> Option<f64> {
+    let fit = |window: &[(f64, f64)]| -> Option<f64> {
+        let across: Vec<Point3<f64>> = window.iter().map(|(z, h)| Point3::new(*z, 0.0, *h)).collect();
+        let profile = fit_quadratic(&across)?;
+        (profile.a < 0.0).then(|| -profile.b / (2.0 * profile.a))
+    };
+    let (z_lo, z_hi) = cap.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (z, _)| (lo.min(*z), hi.max(*z)));
+    let mut vertex = fit(cap)?;
+    for _ in 0..VERTEX_REFITS {
+        if !(vertex > z_lo && vertex < z_hi) {
+            return None;
+        }
+        let half = (vertex - z_lo).min(z_hi - vertex);
+        let window: Vec<(f64, f64)> = cap.iter().copied().filter(|(z, _)| (z - vertex).abs() <= half).collect();
+        if window.len() < MIN_RIDGE_SLICE_POINTS {
+            return None;
+        }
+        vertex = fit(&window)?;
+    }
+    (vertex > z_lo && vertex < z_hi).then_some(vertex)
 }
 
 /// Half the slice of points around a grasp that its width is measured on, metres.
@@ -260,6 +354,53 @@ mod tests {
             assert!((t.z - (4.0 * t.x * t.x - 0.02)).abs() < 1e-9, "{t}");
             assert!(y.dot(&Vector3::new(1.0, 0.0, 8.0 * t.x)).abs() < 1e-9);
             assert!(g.width < 0.04, "{}", g.width);
+        }
+    }
+
+    /// What a camera above and to one side sees of a banana lying flat (y up):
+    /// its centreline z = 4.5 x^2 - 0.02 for x in [-0.09, 0.09], its section an
+    /// ellipse 1.45 cm across and 1.9 cm up, the camera at `eye`.
+    fn seen_banana(eye: Point3<f64>) -> Vec<Point3<f64>> {
+        let (across, up) = (0.0145, 0.019);
+        let mut points = Vec::new();
+        for i in 0..=180 {
+            let x = -0.09 + 0.001 * f64::from(i);
+            let centre = Point3::new(x, 0.0, 4.5 * x * x - 0.02);
+            let sideways = Vector3::new(-9.0 * x, 0.0, 1.0).normalize();
+            for k in 0..120 {
+                let angle = std::f64::consts::TAU * f64::from(k) / 120.0;
+                let p = centre + sideways * (across * angle.cos()) + Vector3::y() * (up * angle.sin());
+                let normal = sideways * (angle.cos() / across) + Vector3::y() * (angle.sin() / up);
+                if normal.dot(&(eye - p)) > 0.0 {
+                    points.push(p);
+                }
+            }
+        }
+        points
+    }
+
+    #[test]
+    fn the_ridge_of_a_half_seen_banana_gives_its_centreline_where_the_points_mean_does_not() {
+        let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
+        let up = Vector3::y();
+        let eyes = [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0], [0.4, 0.3, 0.3]];
+        for eye in eyes.map(Point3::from) {
+            let points = seen_banana(eye);
+            let mean = fit_quadratic(&points).expect("points");
+            let ridge = fit_ridge(&points, &up, &mean).expect("a ridge");
+            let normal_error_deg = |q: &Quadratic, x: f64| (q.slope(x).atan() - truth.slope(x).atan()).abs().to_degrees();
+            for x in [-0.04, 0.0, 0.04] {
+                assert!(normal_error_deg(&ridge, x) < 1.0, "eye {eye}, x {x}: {ridge:?}");
+                assert!((ridge.value(x) - truth.value(x)).abs() < 1e-3, "eye {eye}, x {x}: {ridge:?}");
+            }
+            // The mean of the seen points is pulled towards the camera, and by
+            // how much changes along the bend: its normal turns by more than
+            // 2.5 degrees or it sits more than 5 mm off at the bend.
+            let worst_mean_deg = [-0.04, 0.0, 0.04].map(|x| normal_error_deg(&mean, x)).into_iter().fold(0.0, f64::max);
+            assert!(worst_mean_deg > 2.5 || (mean.value(0.0) - truth.value(0.0)).abs() > 0.005, "eye {eye}: {mean:?}");
+            // Not lying flat (y horizontal): no ridge; nor from a handful of points.
+            assert!(fit_ridge(&points, &Vector3::x(), &mean).is_none());
+            assert!(fit_ridge(&points[..40], &up, &mean).is_none());
         }
     }
 
