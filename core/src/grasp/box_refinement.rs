@@ -221,7 +221,12 @@ pub fn fit_centred_ellipse(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
 /// The cap of a fruit its apex is fitted to: the points within this fraction of its height under the top.
 pub const CAP_FRACTION: f64 = 0.3;
 
-/// The circle recentred on the fruit's apex where the cap allows it.
+/// The radius about an apex: this percentile of the band's distances from it
+/// (an ellipse's seen half reaches out to its longer half axis).
+pub const RECENTRED_RADIUS_PERCENTILE: f64 = 0.9;
+
+/// The circle recentred on the fruit's apex where the cap allows it, its
+/// radius [`RECENTRED_RADIUS_PERCENTILE`] of the band's distances from the apex.
 fn recentre_on_apex(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circle: (f64, f64, f64)) -> (f64, f64, f64) {
     let (cx, cy, radius) = circle;
     let cap: Vec<Vector3<f64>> = local.iter().filter(|q| q.z >= top * (1.0 - CAP_FRACTION)).copied().collect();
@@ -231,7 +236,7 @@ fn recentre_on_apex(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circl
     }
     let mut distances: Vec<f64> = ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect();
     distances.sort_by(f64::total_cmp);
-    let r = distances[((distances.len() - 1) as f64 * 0.9).round() as usize];
+    let r = distances[((distances.len() - 1) as f64 * RECENTRED_RADIUS_PERCENTILE).round() as usize];
     (ax, ay, r)
 }
 

@@ -23,6 +23,12 @@
 //! and the fingers close obliquely across the fruit, which slips (bananas
 //! held 2 of 13 times in the grasp trials on seeds 5000-5299).
 //!
+//! **(decision, beyond Alg. 6)** Where the fruit lies flat, that fit is only
+//! the first guess: the curve is the fruit's ridge ([`fit_ridge`]), the
+//! highest line along its top, which one view's points do not bias towards
+//! the camera as they bias their mean (bananas held 15 of 33 times on the
+//! grasp trials' seeds 3000-3499 with the mean, 31 with the ridge).
+//!
 //! Sampling: half of `candidates_per_object` along each face's curve, at bin
 //! centres over the points' extent along the chord (the box's x range without
 //! points).
