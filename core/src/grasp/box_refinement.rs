@@ -41,6 +41,7 @@ use crate::oriented_box::OrientedBox3;
 use crate::shape_family::ShapeFamily;
 
 use super::gripper_collision::TablePlane;
+use super::value_range;
 
 /// Fewest points a fit needs.
 pub const MIN_FIT_POINTS: usize = 30;
@@ -145,9 +146,7 @@ fn fit_upright(
     band: Band,
 ) -> Option<OrientedBox3> {
     let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, frame, table)).collect();
-    let mut heights: Vec<f64> = local.iter().map(|q| q.z).collect();
-    heights.sort_by(f64::total_cmp);
-    let top = heights[((heights.len() - 1) as f64 * TOP_PERCENTILE).round() as usize];
+    let top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
     if top <= 0.0 {
         return None;
     }
@@ -234,10 +233,14 @@ fn recentre_on_apex(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circl
     if (ax - cx).hypot(ay - cy) > radius || !surrounded(&cap, (ax, ay)) {
         return circle;
     }
-    let mut distances: Vec<f64> = ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect();
-    distances.sort_by(f64::total_cmp);
-    let r = distances[((distances.len() - 1) as f64 * RECENTRED_RADIUS_PERCENTILE).round() as usize];
+    let r = percentile(ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect(), RECENTRED_RADIUS_PERCENTILE);
     (ax, ay, r)
+}
+
+/// The nearest-rank `q` quantile (0 to 1) of non-empty `values`.
+fn percentile(mut values: Vec<f64>, q: f64) -> f64 {
+    values.sort_by(f64::total_cmp);
+    values[((values.len() - 1) as f64 * q).round() as usize]
 }
 
 /// The cap must reach at least this fraction as far on each side of a fitted
@@ -249,7 +252,7 @@ pub const MIN_SIDE_BALANCE: f64 = 0.4;
 /// paraboloid where a sphere's is not.
 fn surrounded(cap: &[Vector3<f64>], apex: (f64, f64)) -> bool {
     let balanced = |coordinate: &dyn Fn(&Vector3<f64>) -> f64, at: f64| {
-        let (lo, hi) = cap.iter().map(coordinate).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+        let (lo, hi) = value_range(cap.iter().map(coordinate));
         let (below, above) = (at - lo, hi - at);
         below > 0.0 && above > 0.0 && below.min(above) >= MIN_SIDE_BALANCE * below.max(above)
     };

@@ -35,7 +35,7 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
-use super::{GeneratorInput, Grasp, bin_centres};
+use super::{GeneratorInput, Grasp, bin_centres, value_range};
 
 /// Fewest points for the quadratic fit.
 pub const MIN_FIT_POINTS: usize = 6;
@@ -130,7 +130,7 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let up_in_chord = chord_from_object * -input.gravity_in_object.into_inner();
     let curve = fit_ridge(&points_in_chord, &up_in_chord, &curve).unwrap_or(curve);
     let (x_lo, x_hi) = if points_in_chord.len() >= MIN_FIT_POINTS {
-        points_in_chord.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.x), hi.max(p.x)))
+        value_range(points_in_chord.iter().map(|p| p.x))
     } else {
         (-h.x, h.x)
     };
@@ -189,12 +189,12 @@ pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Qua
         return None;
     }
     let height = |p: &Point3<f64>| p.y * up.y.signum();
-    let (lo_h, hi_h) = points_in_chord.iter().map(height).fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| (l.min(v), h.max(v)));
+    let (lo_h, hi_h) = value_range(points_in_chord.iter().map(height));
     let cap_depth = RIDGE_CAP_FRACTION * (hi_h - lo_h);
-    let (x_lo, x_hi) = points_in_chord.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.x), hi.max(p.x)));
+    let (x_lo, x_hi) = value_range(points_in_chord.iter().map(|p| p.x));
     let slices = ((x_hi - x_lo) / RIDGE_SLICE_M).floor().max(1.0) as usize;
     let mut ridge = Vec::with_capacity(slices);
-    for centre in super::bin_centres(x_lo, x_hi, slices) {
+    for centre in bin_centres(x_lo, x_hi, slices) {
         let slope = prior.slope(centre);
         let slice: Vec<(f64, f64)> = points_in_chord
             .iter()
@@ -232,7 +232,7 @@ pub fn symmetric_vertex(cap: &[(f64, f64)]) -> Option<f64> {
         let profile = fit_quadratic(&across)?;
         (profile.a < 0.0).then(|| -profile.b / (2.0 * profile.a))
     };
-    let (z_lo, z_hi) = cap.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (z, _)| (lo.min(*z), hi.max(*z)));
+    let (z_lo, z_hi) = value_range(cap.iter().map(|(z, _)| *z));
     let mut vertex = fit(cap)?;
     for _ in 0..VERTEX_REFITS {
         if !(vertex > z_lo && vertex < z_hi) {

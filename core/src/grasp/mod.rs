@@ -152,6 +152,11 @@ pub(crate) fn bin_centres(lo: f64, hi: f64, n: usize) -> impl Iterator<Item = f6
     (0..n).map(move |i| lo + (i as f64 + 0.5) * step)
 }
 
+/// The least and the greatest of `values`; (+inf, -inf) for none.
+pub(crate) fn value_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
+    values.into_iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))
+}
+
 /// `n` angles evenly spread over a full turn.
 pub(crate) fn turn_angles(n: usize) -> impl Iterator<Item = f64> {
     bin_centres(0.0, std::f64::consts::TAU, n)
