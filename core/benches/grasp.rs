@@ -3,7 +3,9 @@
 //! along the approach, the stability score of Eq. 6.5 and the sort, with
 //! three neighbouring objects on the table. Also generation alone, a
 //! four-object scene (mode 1's precomputation, Table 6.3's scene size) and
-//! the point-level antipodal baseline.
+//! the point-level antipodal baseline, and the box refinements that run on
+//! each detected object before planning (a box's footprint, a rim, the
+//! occlusion test that decides whether a footprint is fitted).
 //!
 //! Target: about a millisecond per object on one core (the thesis reports
 //! 0.204 s per target in mode 2 including RCV detection).
@@ -20,7 +22,11 @@ use handover_core::grasp::{
     AntipodalConfig, AnyPoseReachable, GoalGraspConfig, SamplingDensity, SceneContext, SceneObject, TablePlane,
     antipodal_object_grasps, generate_candidates, object_grasps, scene_grasps,
 };
+use handover_core::DepthImage;
+use handover_core::grasp::box_refinement::refine_box_with_points;
+use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::oriented_box::OrientedBox3;
+use handover_core::shape_family::ShapeFamily;
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 
 /// Table top at camera y = 0.5 (level camera, y down).
@@ -136,6 +142,44 @@ fn bench(c: &mut Criterion) {
             .map(|g| g.grasps.len())
         })
     });
+
+    // The box refinements run once per detected object before planning: a
+    // phone's footprint from 4,000 points of its top, a cup's rim from its
+    // points, and the occlusion test on a 640 x 480 depth image.
+    let phone = OrientedBox3 {
+        center: Point3::new(0.0, TABLE_Y - 0.0045, 0.8),
+        size: Vector3::new(0.15, 0.009, 0.075),
+        rotation: Rotation3::from_axis_angle(&Vector3::y_axis(), 0.3),
+    };
+    let top: Vec<Point3<f64>> = (0..80)
+        .flat_map(|i| (0..50).map(move |j| Vector3::new(-0.075 + 0.15 * i as f64 / 79.0, -0.0045, -0.0375 + 0.075 * j as f64 / 49.0)))
+        .map(|p| phone.center + phone.rotation * p)
+        .collect();
+    let turned = OrientedBox3 { rotation: Rotation3::from_axis_angle(&Vector3::y_axis(), 0.36), size: Vector3::new(0.155, 0.01, 0.086), ..phone };
+    let table = ctx.table.expect("table");
+    group.bench_function("refine_box_footprint_4000_points", |b| {
+        b.iter(|| refine_box_with_points(black_box(&turned), ShapeFamily::Box, &top, &ctx.gravity, Some(&table)))
+    });
+    let rim: Vec<Point3<f64>> = (0..400)
+        .flat_map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / 400.0;
+            (0..10).map(move |k| Vector3::new(0.033 * a.cos(), -0.09 + 0.009 * k as f64, 0.033 * a.sin()))
+        })
+        .map(|p| Point3::new(0.0, TABLE_Y, 0.8) + p)
+        .collect();
+    let cup = OrientedBox3 { center: Point3::new(0.0, TABLE_Y - 0.045, 0.8), size: Vector3::new(0.066, 0.09, 0.066), rotation: Rotation3::identity() };
+    group.bench_function("refine_box_rim_4000_points", |b| {
+        b.iter(|| refine_box_with_points(black_box(&cup), ShapeFamily::Container, &rim, &ctx.gravity, Some(&table)))
+    });
+    let mut depth = DepthImage::from_vec(640, 480, vec![1.0; 640 * 480]).expect("size");
+    let mut mask = Vec::new();
+    for v in 200..245 {
+        for u in 300..390 {
+            depth.set(u, v, 0.95);
+            mask.push((u, v));
+        }
+    }
+    group.bench_function("occluded_outline_90x45_pixels", |b| b.iter(|| occluded_outline_fraction(black_box(&depth), &mask)));
     group.finish();
 }
 

@@ -15,6 +15,7 @@ pub mod grasp;
 pub mod gripper_geometry;
 pub mod handover_motion;
 pub mod mpc;
+pub mod occlusion;
 pub mod onnx_detector;
 pub mod oriented_box;
 pub mod parallel;

@@ -26,20 +26,38 @@
 //!   that centre an ellipse is fitted to the band (the known centre makes the
 //!   seen half as good as the whole), and its axes become the box's
 //!   horizontal axes and edges.
-//! - **Container** (bowl, cup, mug): the points within [`RIM_BAND_M`] of the
-//!   rim. A mug's handle sits lower than its rim and is left out by the band.
+//! - **Container** (bowl, cup, mug): the points from [`RIM_BAND_BELOW_M`]
+//!   under the rim's height to [`RIM_BAND_M`] over it. A mug's handle sits
+//!   lower than its rim and is left out by the band. The first circle is
+//!   then refitted to the rim's edges where no wall lies in front of them
+//!   (the inner edge on the camera's side, the outer one on the far side):
+//!   depth noise moves points along their rays, which brings the walls'
+//!   points out past the edges towards the camera
+//!   (`centre_between_rim_edges`).
 //!
 //! A fit replaces the box only when it is plausible: enough points, a radius
 //! within [`PLAUSIBLE_RATIO`] of the box's own half extent
 //! ([`RIM_PLAUSIBLE_RATIO`] for a rim: a mug's box also holds its handle),
 //! and a centre within the box grown by that radius. Otherwise the box is
-//! returned as it was. Other families are returned unchanged.
+//! returned as it was.
+//!
+//! - **Box** (phone, book, medicine box): a box standing on one of its faces
+//!   is rebuilt on its footprint, the smallest rectangle holding the points
+//!   in its upper half ([`FOOTPRINT_HEIGHT_FRACTION`]; see
+//!   [`super::footprint_rectangle`]): RCV's yaw can be a few degrees off a
+//!   long box's, and the box around it is then wider than the object. The
+//!   seen top covers the footprint only when nothing hides part of it, so the
+//!   caller refits a box only where its outline in the image borders nothing
+//!   nearer ([`crate::occlusion`]).
+//!
+//! Other families are returned unchanged.
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 
 use crate::oriented_box::OrientedBox3;
 use crate::shape_family::ShapeFamily;
 
+use super::footprint_rectangle::trimmed_min_area_rectangle;
 use super::gripper_collision::TablePlane;
 use super::value_range;
 
@@ -47,8 +65,15 @@ use super::value_range;
 pub const MIN_FIT_POINTS: usize = 30;
 /// The rim's height: this percentile of the points' heights above the table.
 pub const TOP_PERCENTILE: f64 = 0.99;
-/// Points within this much under the rim belong to it, metres.
+/// Points within this much above the rim's height belong to it, metres.
 pub const RIM_BAND_M: f64 = 0.002;
+/// Points within this much under the rim's height belong to it, metres
+/// **(decision)**. The height is a top percentile of the points, which the
+/// depth noise puts above the rim itself by about twice its spread, and the
+/// noise moves points along their rays: a band that stopped short of the
+/// rim would keep only the points it moved up, which are the points it moved
+/// towards the camera. A mug's handle stays well below (8-10 mm).
+pub const RIM_BAND_BELOW_M: f64 = 0.005;
 /// Half the band around mid-height a fruit's widest circle is fitted to, as a fraction of its height.
 pub const MIDDLE_BAND_FRACTION: f64 = 0.08;
 /// A fitted radius must lie within [1 / ratio, ratio] times the box's half extent.
@@ -59,8 +84,9 @@ pub const PLAUSIBLE_RATIO: f64 = 1.5;
 /// other side, so its half extent reaches 1.5-1.7 times the body's radius.
 pub const RIM_PLAUSIBLE_RATIO: f64 = 2.0;
 
-/// The box refined from `points` (same frame as `bbox`) for `family`, with
-/// `gravity` the "down" direction and `table` the plane the object rests on.
+/// The box refined from `points` (same frame as `bbox`, the camera's: the
+/// camera at its origin) for `family`, with `gravity` the "down" direction
+/// and `table` the plane the object rests on.
 pub fn refine_box_with_points(
     bbox: &OrientedBox3,
     family: ShapeFamily,
@@ -79,6 +105,7 @@ pub fn refine_box_with_points(
     let fitted = match family {
         ShapeFamily::Sphere => fit_upright(&near, &frame, bbox, table, Band::Middle),
         ShapeFamily::Container => fit_upright(&near, &frame, bbox, table, Band::Rim),
+        ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
         _ => None,
     };
     fitted.unwrap_or(*bbox)
@@ -129,7 +156,7 @@ fn from_table_coords(c: &Vector3<f64>, frame: &Rotation3<f64>, table: &TablePlan
 /// Which points the circle is fitted to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Band {
-    /// Within [`RIM_BAND_M`] of the top: a container's rim.
+    /// From [`RIM_BAND_BELOW_M`] under the top to [`RIM_BAND_M`] over it: a container's rim.
     Rim,
     /// Within [`MIDDLE_BAND_FRACTION`] of the height around mid-height: a
     /// fruit's widest circle.
@@ -151,7 +178,7 @@ fn fit_upright(
         return None;
     }
     let (lo, hi) = match band {
-        Band::Rim => (top - RIM_BAND_M, top + RIM_BAND_M),
+        Band::Rim => (top - RIM_BAND_BELOW_M, top + RIM_BAND_M),
         Band::Middle => {
             let half = (MIDDLE_BAND_FRACTION * top).max(0.003);
             (top / 2.0 - half, top / 2.0 + half)
@@ -161,7 +188,10 @@ fn fit_upright(
     let (cx, cy, radius) = fit_circle(&ring)?;
     let (cx, cy, radius) = match band {
         Band::Middle => recentre_on_apex(&local, top, &ring, (cx, cy, radius)),
-        Band::Rim => (cx, cy, radius),
+        Band::Rim => {
+            let camera = table_coords(&Point3::origin(), frame, table);
+            centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y))
+        }
     };
     let reference = horizontal_half_extent(bbox, frame);
     let ratio = match band {
@@ -189,6 +219,44 @@ fn fit_upright(
         }
     }
     Some(OrientedBox3 { center, size: Vector3::new(2.0 * radius, top, 2.0 * radius), rotation: *frame })
+}
+
+/// A box's points at least this fraction of its height above the table are
+/// its top and the upper part of its sides, which a camera above sees over
+/// the whole footprint.
+pub const FOOTPRINT_HEIGHT_FRACTION: f64 = 0.5;
+
+/// A box standing on one of its faces, rebuilt on its footprint: its yaw and
+/// horizontal edges from the smallest rectangle holding its upper points
+/// ([`trimmed_min_area_rectangle`]), its top from the points and its bottom on
+/// the table.
+fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &OrientedBox3, table: &TablePlane) -> Option<OrientedBox3> {
+    let m = frame.matrix();
+    let g = m.column(1).into_owned();
+    let most_vertical = (0..3).map(|i| bbox.rotation.matrix().column(i).dot(&g).abs()).fold(0.0, f64::max);
+    if most_vertical < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
+        return None;
+    }
+    let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, frame, table)).collect();
+    let top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
+    if top <= 0.0 {
+        return None;
+    }
+    let upper: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| (q.x, q.y)).collect();
+    if upper.len() < MIN_FIT_POINTS {
+        return None;
+    }
+    let rectangle = trimmed_min_area_rectangle(&upper)?;
+    let reference = horizontal_half_extent(bbox, frame);
+    let half_longest = rectangle.length_along.max(rectangle.length_across) / 2.0;
+    if !plausible(half_longest, reference, PLAUSIBLE_RATIO) {
+        return None;
+    }
+    let (s, c) = rectangle.angle.sin_cos();
+    let along = m.column(0) * c + m.column(2) * s;
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[along, g, along.cross(&g)]));
+    let center = from_table_coords(&Vector3::new(rectangle.center.0, rectangle.center.1, top / 2.0), frame, table);
+    Some(OrientedBox3 { center, size: Vector3::new(rectangle.length_along, top, rectangle.length_across), rotation })
 }
 
 /// The ellipse a x^2 + b x y + c y^2 = 1 centred on the origin through 2D
@@ -235,6 +303,83 @@ fn recentre_on_apex(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circl
     }
     let r = percentile(ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect(), RECENTRED_RADIUS_PERCENTILE);
     (ax, ay, r)
+}
+
+/// Sectors around the rim in which its inner and outer edges are read.
+pub const RIM_SECTORS: usize = 24;
+/// A sector's inner and outer edges: these quantiles of its points' distances from the centre.
+pub const RIM_EDGE_QUANTILE: f64 = 0.1;
+/// Sectors within this angle of the direction to the camera (or away from
+/// it) give only their inner (or outer) edge, degrees.
+pub const RIM_VIEW_SECTOR_DEG: f64 = 60.0;
+/// Fewest points a sector needs, and fewest edge points the fit needs.
+const MIN_SECTOR_POINTS: usize = 3;
+const MIN_RIM_EDGE_POINTS: usize = RIM_SECTORS / 2;
+/// Refits of the centre from the edges.
+const RIM_EDGE_REFITS: usize = 2;
+
+/// The rim's centre from its inner and outer edges, and the radius midway
+/// between them. A circle through the rim band's points is pulled towards
+/// the camera (by 1.2 mm on average on the cups of 32 simulated trials,
+/// enough to put a rim pinch's inner pad on one edge): the depth noise moves
+/// points along their rays, so a wall point the noise brings up into the
+/// band also comes towards the camera, which puts the outer wall's points
+/// outside the rim on the near side and the inner wall's inside it on the far
+/// side. The rim's inner edge on the near side and its outer edge on the far
+/// side have no wall in front of them, so the centre is fitted to those (and
+/// to both edges at the sides), each sector's edges being
+/// [`RIM_EDGE_QUANTILE`] of its points' distances: two concentric circles
+/// with one centre, x^2 + y^2 = 2 a x + 2 b y + c_edge. `camera` is the
+/// camera's position in the same plane. The first circle is kept where too
+/// few sectors see the rim.
+fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera: (f64, f64)) -> (f64, f64, f64) {
+    let mut fitted = circle;
+    let view_cos = RIM_VIEW_SECTOR_DEG.to_radians().cos();
+    for _ in 0..RIM_EDGE_REFITS {
+        let (cx, cy, _) = fitted;
+        let Some(toward) = nalgebra::Vector2::new(camera.0 - cx, camera.1 - cy).try_normalize(1e-9) else { return fitted };
+        let mut sectors: Vec<Vec<(f64, f64, f64)>> = vec![Vec::new(); RIM_SECTORS];
+        for (x, y) in ring {
+            let (dx, dy) = (x - cx, y - cy);
+            let turn = (dy.atan2(dx) + std::f64::consts::PI) / std::f64::consts::TAU;
+            let k = ((turn * RIM_SECTORS as f64) as usize).min(RIM_SECTORS - 1);
+            sectors[k].push((dx.hypot(dy), dx, dy));
+        }
+        // (x, y, outer edge?)
+        let mut edges: Vec<(f64, f64, bool)> = Vec::new();
+        for sector in sectors.iter().filter(|s| s.len() >= MIN_SECTOR_POINTS) {
+            let (sx, sy) = sector.iter().fold((0.0, 0.0), |(a, b), p| (a + p.1 / p.0.max(1e-12), b + p.2 / p.0.max(1e-12)));
+            let Some(direction) = nalgebra::Vector2::new(sx, sy).try_normalize(1e-12) else { continue };
+            let radii: Vec<f64> = sector.iter().map(|p| p.0).collect();
+            let facing = direction.dot(&toward);
+            if facing < view_cos {
+                let r = percentile(radii.clone(), 1.0 - RIM_EDGE_QUANTILE);
+                edges.push((cx + r * direction.x, cy + r * direction.y, true));
+            }
+            if facing > -view_cos {
+                let r = percentile(radii, RIM_EDGE_QUANTILE);
+                edges.push((cx + r * direction.x, cy + r * direction.y, false));
+            }
+        }
+        if edges.len() < MIN_RIM_EDGE_POINTS || edges.iter().all(|e| e.2) || edges.iter().all(|e| !e.2) {
+            return fitted;
+        }
+        let mut normal = nalgebra::Matrix4::<f64>::zeros();
+        let mut rhs = nalgebra::Vector4::<f64>::zeros();
+        for &(x, y, outer) in &edges {
+            let (x, y) = (x - cx, y - cy);
+            let basis = nalgebra::Vector4::new(2.0 * x, 2.0 * y, f64::from(u8::from(!outer)), f64::from(u8::from(outer)));
+            normal += basis * basis.transpose();
+            rhs += basis * (x * x + y * y);
+        }
+        let Some(k) = normal.cholesky().map(|c| c.solve(&rhs)) else { return fitted };
+        let (inner2, outer2) = (k[2] + k.x * k.x + k.y * k.y, k[3] + k.x * k.x + k.y * k.y);
+        if !(inner2 > 0.0 && outer2 > inner2) {
+            return fitted;
+        }
+        fitted = (cx + k.x, cy + k.y, (inner2.sqrt() + outer2.sqrt()) / 2.0);
+    }
+    fitted
 }
 
 /// The nearest-rank `q` quantile (0 to 1) of non-empty `values`.
@@ -383,9 +528,9 @@ mod tests {
         assert!((done.center - centre).norm() < 1e-3, "{:?}", done.center);
         assert!((done.size.y - 0.08).abs() < 1e-3 && (done.size.x - 0.08).abs() < 1e-3, "{:?}", done.size);
         assert!((done.size.x - done.size.z).abs() < 1e-3, "round: {:?}", done.size);
-        // Without a table, or for boxes, nothing changes.
+        // Without a table, or for tools, nothing changes.
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), None), seen);
-        assert_eq!(refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table())), seen);
+        assert_eq!(refine_box_with_points(&seen, ShapeFamily::Tool, &points, &Vector3::y(), Some(&table())), seen);
     }
 
     /// The points a camera at the origin sees of an ellipsoid lying on the
@@ -412,6 +557,67 @@ mod tests {
             }
         }
         (centre, long, points)
+    }
+
+    /// The points a camera at the origin sees of a box lying flat on the
+    /// table (camera y = 0.5) at depth 0.5, 45 degrees under the camera, on a
+    /// 1 mm grid: its top and the sides that face the camera. The box's
+    /// length runs along a horizontal direction turned `yaw` from x.
+    fn seen_flat_box(yaw: f64, size: Vector3<f64>) -> (Point3<f64>, Vector3<f64>, Vec<Point3<f64>>) {
+        let centre = Point3::new(0.01, 0.5 - size.y / 2.0, 0.5);
+        let axes = [Vector3::new(yaw.cos(), 0.0, yaw.sin()), -Vector3::y(), Vector3::new(-yaw.sin(), 0.0, yaw.cos())];
+        let mut points = Vec::new();
+        for (normal_axis, side) in (0..3).flat_map(|k| [(k, 1.0), (k, -1.0)]) {
+            let normal = axes[normal_axis] * side;
+            let face_centre = centre + normal * (size[normal_axis] / 2.0);
+            if normal.dot(&(Point3::origin() - face_centre)) <= 0.0 {
+                continue;
+            }
+            let (a, b) = ((normal_axis + 1) % 3, (normal_axis + 2) % 3);
+            let steps = |edge: f64| (edge / 0.001).round() as usize;
+            for i in 0..=steps(size[a]) {
+                for j in 0..=steps(size[b]) {
+                    let (s, t) = (i as f64 * 0.001 - size[a] / 2.0, j as f64 * 0.001 - size[b] / 2.0);
+                    points.push(face_centre + axes[a] * s.clamp(-size[a] / 2.0, size[a] / 2.0) + axes[b] * t.clamp(-size[b] / 2.0, size[b] / 2.0));
+                }
+            }
+        }
+        (centre, axes[0], points)
+    }
+
+    #[test]
+    fn a_phone_whose_box_is_turned_off_its_yaw_gets_its_footprint_back() {
+        let size = Vector3::new(0.15, 0.009, 0.076);
+        for yaw_deg in [0.0, 20.0, 64.0, 135.0] {
+            let yaw = f64::to_radians(yaw_deg);
+            let (centre, long, points) = seen_flat_box(yaw, size);
+            // The detector's box: 4 degrees off the phone's yaw, as wide as
+            // that turn makes the rectangle around it (86 mm, past the 85 mm
+            // stroke), and a little high.
+            let off = yaw + 4f64.to_radians();
+            let turned = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[
+                Vector3::new(off.cos(), 0.0, off.sin()),
+                Vector3::y(),
+                Vector3::new(off.cos(), 0.0, off.sin()).cross(&Vector3::y()),
+            ]));
+            let seen = OrientedBox3 { center: centre + Vector3::new(0.0, -0.001, 0.0), size: Vector3::new(0.155, 0.012, 0.086), rotation: turned };
+            let done = refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table()));
+            // Its long edge is the axis nearest the phone's length.
+            let m = done.rotation.matrix();
+            let k = (0..3).max_by(|a, b| m.column(*a).dot(&long).abs().total_cmp(&m.column(*b).dot(&long).abs())).expect("three axes");
+            assert!(m.column(k).dot(&long).abs() > 0.5f64.to_radians().cos(), "yaw {yaw_deg}: {:?}", m.column(k));
+            let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("three axes");
+            let across = 3 - k - vertical;
+            // The sides' points lie on the edges, so the edges come out up to 2% long.
+            assert!((done.size[k] / 0.15 - 1.0).abs() < 0.025, "yaw {yaw_deg}: {:?}", done.size);
+            assert!((done.size[across] / 0.076 - 1.0).abs() < 0.025, "yaw {yaw_deg}: {:?}", done.size);
+            assert!((done.size[vertical] - 0.009).abs() < 1e-3, "yaw {yaw_deg}: {:?}", done.size);
+            assert!((done.center - centre).norm() < 1e-3, "yaw {yaw_deg}: {:?}", done.center);
+        }
+        // Standing on its edge (no axis vertical), the box is kept.
+        let (centre, _, points) = seen_flat_box(0.0, size);
+        let tilted = OrientedBox3 { center: centre, size, rotation: Rotation3::from_euler_angles(0.0, 0.0, 0.4) };
+        assert_eq!(refine_box_with_points(&tilted, ShapeFamily::Box, &points, &Vector3::y(), Some(&table())), tilted);
     }
 
     #[test]
@@ -479,6 +685,45 @@ mod tests {
             })
             .map(|offset| rim_centre + offset)
             .collect()
+    }
+
+    #[test]
+    fn a_cups_rim_seen_through_depth_noise_is_centred_between_its_edges() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A cup on the table (camera y = 0.5), 45 degrees under the camera:
+        // rim 8 cm up, its top between radii 30.7 and 33.7 mm, and the walls
+        // under it, each point moved along its ray by depth noise of 1.5 mm.
+        let (r_in, r_out, height) = (0.0307, 0.0337, 0.08);
+        let axis = Point3::new(0.0, 0.5 - height, 0.5);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let noise = Normal::new(0.0, 0.0015).expect("a spread");
+        let mut points = Vec::new();
+        for i in 0..720 {
+            let a = std::f64::consts::TAU * i as f64 / 720.0;
+            let radial = Vector3::new(a.cos(), 0.0, a.sin());
+            let top = (0..7).map(|k| axis + radial * (r_in + (r_out - r_in) * k as f64 / 6.0));
+            let walls = (1..=20).flat_map(|k| {
+                let down = Vector3::y() * (0.001 * k as f64);
+                [(axis + radial * r_out + down, radial), (axis + radial * r_in + down, -radial)]
+            });
+            let facing = walls.filter(|(p, normal)| normal.dot(&(Point3::origin() - p)) > 0.0).map(|(p, _)| p);
+            points.extend(top.chain(facing));
+        }
+        let points: Vec<Point3<f64>> = points.into_iter().map(|p| p + p.coords.normalize() * noise.sample(&mut rng)).collect();
+        let seen = OrientedBox3 { center: Point3::new(0.002, 0.5 - height / 2.0, 0.498), size: Vector3::new(0.066, height, 0.066), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Container, &points, &Vector3::y(), Some(&table()));
+        let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
+        assert!(off < 4e-4, "{:?} is {off} m off the axis", done.center);
+        assert!(((done.size.x + done.size.z) / 4.0 - (r_in + r_out) / 2.0).abs() < 1e-3, "{:?}", done.size);
+        // A circle through the rim band is pulled towards the camera (-z).
+        let frame = upright_frame(&seen, &Vector3::y());
+        let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, &frame, &table())).collect();
+        let band_top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
+        let band: Vec<(f64, f64)> = local.iter().filter(|q| (q.z - band_top).abs() <= RIM_BAND_M).map(|q| (q.x, q.y)).collect();
+        let (cx, cy, _) = fit_circle(&band).expect("a circle");
+        let circle_centre = from_table_coords(&Vector3::new(cx, cy, 0.0), &frame, &table());
+        assert!(circle_centre.z - axis.z < -8e-4, "the plain circle is {} m off along the view", circle_centre.z - axis.z);
     }
 
     #[test]

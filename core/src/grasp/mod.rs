@@ -46,6 +46,7 @@ pub mod family_ring;
 pub mod family_sphere;
 pub mod family_tool;
 pub mod filters;
+pub mod footprint_rectangle;
 pub mod frame_alignment;
 pub mod grasp_pose;
 pub mod gripper_collision;

@@ -12,6 +12,7 @@ use handover_core::grasp::{
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{refine_box_with_points, rest_on_table};
+use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
@@ -63,6 +64,10 @@ pub fn scene_context(base_from_camera: &Isometry3<f64>, table_z: f64) -> SceneCo
     }
 }
 
+/// A box's footprint is refitted from its points only where at most this share
+/// of its outline in the image borders something nearer ([`occluded_outline_fraction`]).
+pub const MAX_OCCLUDED_OUTLINE: f64 = 0.05;
+
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
 /// spheres' and containers' boxes refined from their points and the table
@@ -84,7 +89,13 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
             let completed = ShapeFamily::of_class(&d.class)
                 .map(|family| {
                     let symmetric = complete_symmetric_box(&d.box_in_camera, family, &Point3::origin(), &context.gravity);
-                    let refined = refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref());
+                    // A box's footprint comes from its seen top, which an occluder cuts short.
+                    let occluded = occluded_outline_fraction(&frame.depth_m, &d.pixels).is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
+                    let refined = if family == ShapeFamily::Box && occluded {
+                        symmetric
+                    } else {
+                        refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref())
+                    };
                     // Curved objects keep their box: their generator fits the
                     // points inside it, and a box grown to the table moved their
                     // grasps (12 more failed trials in 500 with it).
@@ -829,4 +840,76 @@ pub fn run_grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<()> {
         std::fs::write(path, serde_json::to_string_pretty(&report)? + "\n").with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robot_io::sim::catalog::ObjectClass;
+
+    /// The target's box as GoalGrasp plans on it (base frame) and its true box,
+    /// RCV driven by the simulator's labels.
+    fn planned_target_box(request: &SceneRequest) -> (OrientedBoxPair, Detection3d) {
+        let generated = generate(request).expect("scene");
+        let scene = generated.scene.clone();
+        let base_from_camera = scene.camera.base_from_camera;
+        let context = scene_context(&base_from_camera, scene.table.height);
+        let cell = SimCell::new(scene.clone(), request.seed);
+        let mut perception = SimPerception::new(cell, rcv_config(None, Some(&base_from_camera)).expect("config"));
+        let perceived = perception.perceive().expect("perceives");
+        let target = scene.object(TARGET_ID).expect("target");
+        let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
+        let (index, _) = objects
+            .iter()
+            .enumerate()
+            .filter(|(_, o)| o.class == target.class.name())
+            .min_by(|a, b| {
+                let d = |o: &SceneObject| ((base_from_camera * o.bbox.center) - target.box_in_base().center).norm();
+                d(a.1).total_cmp(&d(b.1))
+            })
+            .expect("the target is detected");
+        let planned = objects[index].bbox;
+        let planned_in_base = handover_core::OrientedBox3 {
+            center: base_from_camera * planned.center,
+            size: planned.size,
+            rotation: base_from_camera.rotation.to_rotation_matrix() * planned.rotation,
+        };
+        ((planned_in_base, target.box_in_base()), perceived.detections[index].clone())
+    }
+
+    type OrientedBoxPair = (handover_core::OrientedBox3, handover_core::OrientedBox3);
+
+    /// The box's horizontal edges, longest first.
+    fn footprint(b: &handover_core::OrientedBox3) -> (f64, f64) {
+        let m = b.rotation.matrix();
+        let mut edges: Vec<f64> = (0..3).filter(|i| m.column(*i).z.abs() < 0.5).map(|i| b.size[i]).collect();
+        edges.sort_by(|a, b| b.total_cmp(a));
+        (edges[0], edges[1])
+    }
+
+    #[test]
+    fn a_phone_in_the_open_is_planned_on_its_footprint_and_an_occluded_one_on_rcvs_box() {
+        for seed in [11, 12, 13] {
+            let request = SceneRequest { classes: vec![ObjectClass::Phone], ..SceneRequest::new(seed, 1) };
+            let ((planned, truth), _) = planned_target_box(&request);
+            // The width the gripper closes across within 2 mm (the length, read
+            // 2% short at the 1% quantiles, within 4 mm).
+            let (planned, truth) = (footprint(&planned), footprint(&truth));
+            assert!((planned.1 - truth.1).abs() < 2e-3 && (planned.0 - truth.0).abs() < 4e-3, "seed {seed}: {planned:?} against {truth:?}");
+        }
+        // 40% hidden behind a bottle, the seen top is no footprint: the box
+        // stays RCV's (grown onto the table).
+        let request = SceneRequest {
+            classes: vec![ObjectClass::Phone, ObjectClass::WaterBottle],
+            target_occlusion: Some(0.4),
+            ..SceneRequest::new(30, 2)
+        };
+        let ((planned, truth), detection) = planned_target_box(&request);
+        assert!(footprint(&truth).0 > 0.14, "the target is the phone: {truth:?}");
+        let generated = generate(&request).expect("scene");
+        let base_from_camera = generated.scene.camera.base_from_camera;
+        let context = scene_context(&base_from_camera, generated.scene.table.height);
+        let kept = rest_on_table(&detection.box_in_camera, &context.gravity, context.table.as_ref().expect("table"));
+        assert!((base_from_camera * kept.center - planned.center).norm() < 1e-9 && (kept.size - planned.size).norm() < 1e-9, "{kept:?} {planned:?}");
+    }
 }
