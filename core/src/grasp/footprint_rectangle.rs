@@ -30,8 +30,10 @@ pub const EDGE_QUANTILE: f64 = 0.01;
 /// rectangle turned a quarter turn is the same rectangle).
 pub const COARSE_ANGLES: usize = 90;
 /// The fine search: steps of this many radians on either side of the coarse best.
-pub const FINE_STEP_RAD: f64 = 0.001;
-/// Most points the search looks at (an even subsample of more).
+pub const FINE_STEP_RAD: f64 = 0.002;
+/// Most points the coarse search looks at (an even subsample of more).
+pub const MAX_COARSE_POINTS: usize = 500;
+/// Most points the fine search and the edges look at.
 pub const MAX_POINTS: usize = 3000;
 
 /// A rectangle in the plane: the centre, the angle of its first axis from x
@@ -56,23 +58,23 @@ pub fn trimmed_min_area_rectangle(points: &[(f64, f64)]) -> Option<Rectangle> {
     if points.len() < 3 {
         return None;
     }
-    let stride = points.len().div_ceil(MAX_POINTS);
-    let sample: Vec<(f64, f64)> = points.iter().step_by(stride).copied().collect();
+    let subsample = |most: usize| -> Vec<(f64, f64)> { points.iter().step_by(points.len().div_ceil(most)).copied().collect() };
+    let (coarse_sample, sample) = (subsample(MAX_COARSE_POINTS), subsample(MAX_POINTS));
     let mut scratch = Vec::with_capacity(sample.len());
     let quarter = std::f64::consts::FRAC_PI_2;
     let coarse_step = quarter / COARSE_ANGLES as f64;
-    let area_at = |angle: f64, scratch: &mut Vec<f64>| {
-        let (along, across) = trimmed_extents(&sample, angle, TRIM_QUANTILE, scratch);
+    let area_at = |points: &[(f64, f64)], angle: f64, scratch: &mut Vec<f64>| {
+        let (along, across) = trimmed_extents(points, angle, TRIM_QUANTILE, scratch);
         (along.1 - along.0) * (across.1 - across.0)
     };
     let coarse = (0..COARSE_ANGLES)
         .map(|i| -quarter / 2.0 + i as f64 * coarse_step)
-        .map(|a| (a, area_at(a, &mut scratch)))
+        .map(|a| (a, area_at(&coarse_sample, a, &mut scratch)))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     let fine_steps = (coarse_step / FINE_STEP_RAD).ceil() as i64;
     let (angle, _) = (-fine_steps..=fine_steps)
         .map(|k| coarse.0 + k as f64 * FINE_STEP_RAD)
-        .map(|a| (a, area_at(a, &mut scratch)))
+        .map(|a| (a, area_at(&sample, a, &mut scratch)))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     let (along, across) = trimmed_extents(&sample, angle, EDGE_QUANTILE, &mut scratch);
     let (mid_along, mid_across) = ((along.0 + along.1) / 2.0, (across.0 + across.1) / 2.0);
