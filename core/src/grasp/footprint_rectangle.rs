@@ -24,7 +24,7 @@ pub const TRIM_QUANTILE: f64 = 0.002;
 /// rectangle filled evenly. Depth noise blurs an edge both ways, and the
 /// lowest quantiles lie in the blur's outer tail (edges 1-4 mm too wide on
 /// simulated phones at 0.2%); the sides' points, which lie on the edges,
-/// make the grown edges up to 2% long.
+/// and the noise make the grown edges 2-3% long there.
 pub const EDGE_QUANTILE: f64 = 0.01;
 /// The coarse search over the yaw: this many angles over a quarter turn (a
 /// rectangle turned a quarter turn is the same rectangle).
