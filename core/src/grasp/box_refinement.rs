@@ -153,6 +153,14 @@ fn from_table_coords(c: &Vector3<f64>, frame: &Rotation3<f64>, table: &TablePlan
     table.point + m.column(0) * c.x + m.column(2) * c.y + table.up.into_inner() * c.z
 }
 
+/// The points in table coordinates and their top ([`TOP_PERCENTILE`] of the
+/// heights above the table); `None` when the top is not above the table.
+fn on_the_table(points: &[Point3<f64>], frame: &Rotation3<f64>, table: &TablePlane) -> Option<(Vec<Vector3<f64>>, f64)> {
+    let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, frame, table)).collect();
+    let top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
+    (top > 0.0).then_some((local, top))
+}
+
 /// Which points the circle is fitted to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Band {
@@ -172,11 +180,7 @@ fn fit_upright(
     table: &TablePlane,
     band: Band,
 ) -> Option<OrientedBox3> {
-    let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, frame, table)).collect();
-    let top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
-    if top <= 0.0 {
-        return None;
-    }
+    let (local, top) = on_the_table(points, frame, table)?;
     let (lo, hi) = match band {
         Band::Rim => (top - RIM_BAND_BELOW_M, top + RIM_BAND_M),
         Band::Middle => {
@@ -237,11 +241,7 @@ fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &Oriented
     if most_vertical < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return None;
     }
-    let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, frame, table)).collect();
-    let top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
-    if top <= 0.0 {
-        return None;
-    }
+    let (local, top) = on_the_table(points, frame, table)?;
     let upper: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| (q.x, q.y)).collect();
     if upper.len() < MIN_FIT_POINTS {
         return None;
@@ -350,14 +350,15 @@ fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera
         for sector in sectors.iter().filter(|s| s.len() >= MIN_SECTOR_POINTS) {
             let (sx, sy) = sector.iter().fold((0.0, 0.0), |(a, b), p| (a + p.1 / p.0.max(1e-12), b + p.2 / p.0.max(1e-12)));
             let Some(direction) = nalgebra::Vector2::new(sx, sy).try_normalize(1e-12) else { continue };
-            let radii: Vec<f64> = sector.iter().map(|p| p.0).collect();
+            let mut radii: Vec<f64> = sector.iter().map(|p| p.0).collect();
+            radii.sort_by(f64::total_cmp);
             let facing = direction.dot(&toward);
             if facing < view_cos {
-                let r = percentile(radii.clone(), 1.0 - RIM_EDGE_QUANTILE);
+                let r = nearest_rank(&radii, 1.0 - RIM_EDGE_QUANTILE);
                 edges.push((cx + r * direction.x, cy + r * direction.y, true));
             }
             if facing > -view_cos {
-                let r = percentile(radii, RIM_EDGE_QUANTILE);
+                let r = nearest_rank(&radii, RIM_EDGE_QUANTILE);
                 edges.push((cx + r * direction.x, cy + r * direction.y, false));
             }
         }
@@ -385,7 +386,12 @@ fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera
 /// The nearest-rank `q` quantile (0 to 1) of non-empty `values`.
 fn percentile(mut values: Vec<f64>, q: f64) -> f64 {
     values.sort_by(f64::total_cmp);
-    values[((values.len() - 1) as f64 * q).round() as usize]
+    nearest_rank(&values, q)
+}
+
+/// The nearest-rank `q` quantile (0 to 1) of non-empty values sorted ascending.
+fn nearest_rank(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
 }
 
 /// The cap must reach at least this fraction as far on each side of a fitted

@@ -847,7 +847,10 @@ pub fn run_grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use handover_core::OrientedBox3;
     use robot_io::sim::catalog::ObjectClass;
+
+    type OrientedBoxPair = (OrientedBox3, OrientedBox3);
 
     /// The target's box as GoalGrasp plans on it (base frame) and its true box,
     /// RCV driven by the simulator's labels.
@@ -871,7 +874,7 @@ mod tests {
             })
             .expect("the target is detected");
         let planned = objects[index].bbox;
-        let planned_in_base = handover_core::OrientedBox3 {
+        let planned_in_base = OrientedBox3 {
             center: base_from_camera * planned.center,
             size: planned.size,
             rotation: base_from_camera.rotation.to_rotation_matrix() * planned.rotation,
@@ -879,10 +882,8 @@ mod tests {
         ((planned_in_base, target.box_in_base()), perceived.detections[index].clone())
     }
 
-    type OrientedBoxPair = (handover_core::OrientedBox3, handover_core::OrientedBox3);
-
     /// The box's horizontal edges, longest first.
-    fn footprint(b: &handover_core::OrientedBox3) -> (f64, f64) {
+    fn footprint(b: &OrientedBox3) -> (f64, f64) {
         let m = b.rotation.matrix();
         let mut edges: Vec<f64> = (0..3).filter(|i| m.column(*i).z.abs() < 0.5).map(|i| b.size[i]).collect();
         edges.sort_by(|a, b| b.total_cmp(a));
