@@ -41,6 +41,10 @@
 //! and a centre within the box grown by that radius. Otherwise the box is
 //! returned as it was.
 //!
+//! - **Ring** lying flat (tape): the same band, its top face; the centre
+//!   from its edges as for a rim, the radius its outer edge. A tape half
+//!   hidden behind a neighbour had RCV's box 16-23 mm off its centre, and its
+//!   rim pinches missed the wall.
 //! - **Box** (phone, book, medicine box): a box standing on one of its faces
 //!   is rebuilt on its footprint, the smallest rectangle holding the points
 //!   in its upper half ([`FOOTPRINT_HEIGHT_FRACTION`]; see
@@ -105,10 +109,22 @@ pub fn refine_box_with_points(
     let fitted = match family {
         ShapeFamily::Sphere => fit_upright(&near, &frame, bbox, table, Band::Middle),
         ShapeFamily::Container => fit_upright(&near, &frame, bbox, table, Band::Rim),
+        ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
         _ => None,
     };
     fitted.unwrap_or(*bbox)
+}
+
+/// A ring's axis (its box's shortest edge) within this angle of gravity
+/// counts as lying flat, degrees: a tape standing on its edge has its axis
+/// level, and RCV's box of a half-hidden ring can tilt by some degrees.
+pub const RING_FLAT_TOLERANCE_DEG: f64 = 30.0;
+
+/// Whether the box's shortest edge is within [`RING_FLAT_TOLERANCE_DEG`] of `g`.
+fn lies_flat(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
+    let shortest = bbox.size.imin();
+    bbox.rotation.matrix().column(shortest).dot(g).abs() >= RING_FLAT_TOLERANCE_DEG.to_radians().cos()
 }
 
 /// An upright frame for the box: columns u (the box axis most across
@@ -164,8 +180,12 @@ fn on_the_table(points: &[Point3<f64>], frame: &Rotation3<f64>, table: &TablePla
 /// Which points the circle is fitted to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Band {
-    /// From [`RIM_BAND_BELOW_M`] under the top to [`RIM_BAND_M`] over it: a container's rim.
+    /// From [`RIM_BAND_BELOW_M`] under the top to [`RIM_BAND_M`] over it: a
+    /// container's rim; the radius is midway between its edges.
     Rim,
+    /// The same band on a ring lying flat (tape): its top face, the radius
+    /// its outer edge, which the ring generator's grasps straddle.
+    RingFace,
     /// Within [`MIDDLE_BAND_FRACTION`] of the height around mid-height: a
     /// fruit's widest circle.
     Middle,
@@ -182,7 +202,7 @@ fn fit_upright(
 ) -> Option<OrientedBox3> {
     let (local, top) = on_the_table(points, frame, table)?;
     let (lo, hi) = match band {
-        Band::Rim => (top - RIM_BAND_BELOW_M, top + RIM_BAND_M),
+        Band::Rim | Band::RingFace => (top - RIM_BAND_BELOW_M, top + RIM_BAND_M),
         Band::Middle => {
             let half = (MIDDLE_BAND_FRACTION * top).max(0.003);
             (top / 2.0 - half, top / 2.0 + half)
@@ -192,15 +212,20 @@ fn fit_upright(
     let (cx, cy, radius) = fit_circle(&ring)?;
     let (cx, cy, radius) = match band {
         Band::Middle => recentre_on_apex(&local, top, &ring, (cx, cy, radius)),
-        Band::Rim => {
+        Band::Rim | Band::RingFace => {
             let camera = table_coords(&Point3::origin(), frame, table);
-            centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y))
+            let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y));
+            match (band, edges) {
+                (Band::RingFace, Some(e)) => (e.cx, e.cy, e.outer),
+                (_, Some(e)) => (e.cx, e.cy, (e.inner + e.outer) / 2.0),
+                (_, None) => (cx, cy, radius),
+            }
         }
     };
     let reference = horizontal_half_extent(bbox, frame);
     let ratio = match band {
         Band::Rim => RIM_PLAUSIBLE_RATIO,
-        Band::Middle => PLAUSIBLE_RATIO,
+        Band::RingFace | Band::Middle => PLAUSIBLE_RATIO,
     };
     if !plausible(radius, reference, ratio) {
         return None;
@@ -318,8 +343,7 @@ const MIN_RIM_EDGE_POINTS: usize = RIM_SECTORS / 2;
 /// Refits of the centre from the edges.
 const RIM_EDGE_REFITS: usize = 2;
 
-/// The rim's centre from its inner and outer edges, and the radius midway
-/// between them. A circle through the rim band's points is pulled towards
+/// The rim's centre from its inner and outer edges, and their radii. A circle through the rim band's points is pulled towards
 /// the camera (by 1.2 mm on average on the cups of 32 simulated trials,
 /// enough to put a rim pinch's inner pad on one edge): the depth noise moves
 /// points along their rays, so a wall point the noise brings up into the
@@ -330,13 +354,13 @@ const RIM_EDGE_REFITS: usize = 2;
 /// to both edges at the sides), each sector's edges being
 /// [`RIM_EDGE_QUANTILE`] of its points' distances: two concentric circles
 /// with one centre, x^2 + y^2 = 2 a x + 2 b y + c_edge. `camera` is the
-/// camera's position in the same plane. The first circle is kept where too
-/// few sectors see the rim.
-fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera: (f64, f64)) -> (f64, f64, f64) {
-    let mut fitted = circle;
+/// camera's position in the same plane. `None` where too few sectors see
+/// the rim (the first circle is then kept).
+fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera: (f64, f64)) -> Option<RimEdges> {
+    let mut fitted: Option<RimEdges> = None;
     let view_cos = RIM_VIEW_SECTOR_DEG.to_radians().cos();
     for _ in 0..RIM_EDGE_REFITS {
-        let (cx, cy, _) = fitted;
+        let (cx, cy) = fitted.map_or((circle.0, circle.1), |e| (e.cx, e.cy));
         let Some(toward) = nalgebra::Vector2::new(camera.0 - cx, camera.1 - cy).try_normalize(1e-9) else { return fitted };
         let mut sectors: Vec<Vec<(f64, f64, f64)>> = vec![Vec::new(); RIM_SECTORS];
         for (x, y) in ring {
@@ -378,9 +402,18 @@ fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera
         if !(inner2 > 0.0 && outer2 > inner2) {
             return fitted;
         }
-        fitted = (cx + k.x, cy + k.y, (inner2.sqrt() + outer2.sqrt()) / 2.0);
+        fitted = Some(RimEdges { cx: cx + k.x, cy: cy + k.y, inner: inner2.sqrt(), outer: outer2.sqrt() });
     }
     fitted
+}
+
+/// A rim's centre and the radii of its inner and outer edges (table coordinates, metres).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RimEdges {
+    cx: f64,
+    cy: f64,
+    inner: f64,
+    outer: f64,
 }
 
 /// The nearest-rank `q` quantile (0 to 1) of non-empty `values`.
@@ -730,6 +763,50 @@ mod tests {
         let (cx, cy, _) = fit_circle(&band).expect("a circle");
         let circle_centre = from_table_coords(&Vector3::new(cx, cy, 0.0), &frame, &table());
         assert!(circle_centre.z - axis.z < -8e-4, "the plain circle is {} m off along the view", circle_centre.z - axis.z);
+    }
+
+    /// The points a camera at the origin sees of a tape lying flat on the
+    /// table (camera y = 0.5) at depth 0.5, 45 degrees under the camera
+    /// (radii 35 and 50 mm, 47 mm tall), each moved along its ray by depth
+    /// noise of 1 mm, without those nearer the camera than `hidden_before_z`
+    /// (an occluder in front).
+    fn seen_tape(axis: &Point3<f64>, hidden_before_z: f64) -> Vec<Point3<f64>> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let (r_in, r_out, height) = (0.035, 0.05, 0.047);
+        let top_centre = axis - Vector3::y() * height;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let noise = Normal::new(0.0, 0.001).expect("a spread");
+        let mut points = Vec::new();
+        for i in 0..720 {
+            let a = std::f64::consts::TAU * i as f64 / 720.0;
+            let radial = Vector3::new(a.cos(), 0.0, a.sin());
+            let top = (0..16).map(|k| top_centre + radial * (r_in + (r_out - r_in) * k as f64 / 15.0));
+            let walls = (1..=40).flat_map(|k| {
+                let down = Vector3::y() * (height * k as f64 / 40.0);
+                [(top_centre + radial * r_out + down, radial), (top_centre + radial * r_in + down, -radial)]
+            });
+            let facing = walls.filter(|(p, normal)| normal.dot(&(Point3::origin() - p)) > 0.0).map(|(p, _)| p);
+            points.extend(top.chain(facing).filter(|p| p.z >= hidden_before_z));
+        }
+        points.into_iter().map(|p| p + p.coords.normalize() * noise.sample(&mut rng)).collect()
+    }
+
+    #[test]
+    fn a_half_hidden_tape_gets_its_centre_and_outer_edge_from_its_top_face() {
+        let axis = Point3::new(0.01, 0.5, 0.5);
+        // The near half of the tape hidden, up to 5 mm past its axis.
+        let points = seen_tape(&axis, axis.z + 0.005);
+        // RCV's box of the seen part: 15 mm too narrow and 20 mm too far back.
+        let seen = OrientedBox3 { center: axis + Vector3::new(0.0, -0.0235, 0.02), size: Vector3::new(0.085, 0.047, 0.085), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Ring, &points, &Vector3::y(), Some(&table()));
+        let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
+        assert!(off < 1.5e-3, "{:?} is {off} m off the axis", done.center);
+        assert!((done.size.x - 0.1).abs() < 3e-3 && (done.size.z - 0.1).abs() < 3e-3, "the outer edge: {:?}", done.size);
+        assert!((done.size.y - 0.047).abs() < 2e-3, "its height: {:?}", done.size);
+        // A tape standing on its edge (the box's shortest edge level) is left as it was.
+        let on_edge = OrientedBox3 { size: Vector3::new(0.047, 0.1, 0.1), ..seen };
+        assert_eq!(refine_box_with_points(&on_edge, ShapeFamily::Ring, &points, &Vector3::y(), Some(&table())), on_edge);
     }
 
     #[test]

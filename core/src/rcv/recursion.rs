@@ -58,6 +58,14 @@ pub struct RcvConfig {
     pub nms_iou: f64,
     /// Camera-image detections below this score are ignored.
     pub min_score: f64,
+    /// **(decision, beyond the thesis)** When a class is asked for and no
+    /// camera-image detection of it reaches `min_score`, its detections down
+    /// to this score are taken instead: a request names what the user knows is
+    /// there, and an object half hidden behind another scores low (on 92
+    /// trials with about 50% occlusion the camera model scored 5 of the 16
+    /// targets it missed at 0.13-0.24, on the target). Set it to `min_score`
+    /// to turn this off.
+    pub min_requested_score: f64,
     /// **(decision)** When a pseudo-view shows no object of the frustum's class,
     /// take its detections of any class instead: the points were chosen by the
     /// camera detection, so the object in view is most likely that one, misnamed
@@ -90,6 +98,7 @@ impl Default for RcvConfig {
             segmentation_margin_m: 0.015,
             nms_iou: 0.3,
             min_score: 0.25,
+            min_requested_score: 0.1,
             view_class_fallback: true,
             gravity_in_camera: None,
             threads: 1,
@@ -264,14 +273,34 @@ fn coarse_or_empty(points: &[ColoredPoint]) -> OrientedBox3 {
 }
 
 impl Rcv<'_> {
-    /// Detects every object (`target` = `None`) or only objects of class `target`.
+    /// Detects every object (`target` = `None`) or only objects of class
+    /// `target` (mode 2), the target's camera detections down to
+    /// `min_requested_score` where none reaches `min_score`.
     pub fn detect(&self, frame: &RgbdFrame, target: Option<&str>) -> Result<RcvOutput, DetectorError> {
+        self.detect_filtered(frame, target, target)
+    }
+
+    /// Detects every object, as [`Rcv::detect`] with no target, and a
+    /// `requested` class none of whose camera detections reaches `min_score`
+    /// down to `min_requested_score`: the scene as a grasp for that class
+    /// needs it, its other objects included (the collision checks).
+    pub fn detect_for_request(&self, frame: &RgbdFrame, requested: Option<&str>) -> Result<RcvOutput, DetectorError> {
+        self.detect_filtered(frame, None, requested)
+    }
+
+    fn detect_filtered(&self, frame: &RgbdFrame, target: Option<&str>, requested: Option<&str>) -> Result<RcvOutput, DetectorError> {
         frame.validate().map_err(DetectorError::Input)?;
         let mut timings = StageTimings::default();
         let start = Instant::now();
         let mut image_detections = self.image_detector.detect(&DetectorImage::plain(&frame.color))?;
         timings.image_detector_ms += ms_since(start);
-        image_detections.retain(|d| d.score >= self.config.min_score && target.is_none_or(|t| d.class == t));
+        image_detections.retain(|d| target.is_none_or(|t| d.class == t));
+        let is_requested = |d: &Detection2d| requested.is_some_and(|r| d.class == r);
+        let requested_seen = image_detections.iter().any(|d| is_requested(d) && d.score >= self.config.min_score);
+        image_detections.retain(|d| {
+            let floor = if is_requested(d) && !requested_seen { self.config.min_requested_score } else { self.config.min_score };
+            d.score >= floor
+        });
         image_detections.sort_by(|a, b| b.score.total_cmp(&a.score));
 
         let detections = self.detect_in_frustums(frame, &image_detections, &mut timings)?;
@@ -1025,5 +1054,47 @@ mod tests {
         let rcv = Rcv { image_detector: &detector, view_detector: &detector, config: RcvConfig::default() };
         assert!(rcv.detect(&frame, Some("mug")).expect("runs").detections.is_empty());
         assert_eq!(rcv.detect(&frame, Some("box")).expect("runs").detections.len(), 1);
+    }
+
+    /// A camera detector that names and scores the ground truth's boxes from
+    /// left to right: a confident "box", a "mug" at 0.15 and a "box" at 0.15
+    /// (an object half hidden scores low).
+    struct LowScoring<'a>(&'a GroundTruthDetector);
+    impl Detector2d for LowScoring<'_> {
+        fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
+            let mut found = self.0.detect(image)?;
+            found.sort_by(|a, b| a.bbox.x_min.total_cmp(&b.bbox.x_min));
+            Ok(found
+                .into_iter()
+                .zip([("box", 0.9), ("mug", 0.15), ("box", 0.15)])
+                .map(|(d, (class, score))| Detection2d { class: class.into(), score, ..d })
+                .collect())
+        }
+        fn name(&self) -> String {
+            "low-scoring".into()
+        }
+    }
+
+    #[test]
+    fn a_requested_class_seen_only_with_a_low_score_is_still_found() {
+        let at = |x: f64| OrientedBox3 { center: Point3::new(x, 0.0, 0.9), size: Vector3::new(0.08, 0.08, 0.08), rotation: Rotation3::identity() };
+        let (frame, truth) = frame_of(&[at(-0.2), at(0.0), at(0.2)]);
+        let rcv = Rcv { image_detector: &LowScoring(&truth), view_detector: &truth, config: RcvConfig::default() };
+        let classes = |out: RcvOutput| -> Vec<(String, f64)> {
+            out.detections.iter().map(|d| (d.class.clone(), (d.box_in_camera.center.x * 10.0).round() / 10.0)).collect()
+        };
+        // Nothing asked for: only what scores at least `min_score`.
+        assert_eq!(classes(rcv.detect_for_request(&frame, None).expect("runs")), [("box".to_string(), -0.2)]);
+        // The mug asked for: it is kept at its low score, and the scene's other objects with it.
+        let out = rcv.detect_for_request(&frame, Some("mug")).expect("runs");
+        assert_eq!(out.detections.iter().find(|d| d.class == "mug").map(|d| d.score), Some(0.15));
+        assert_eq!(classes(out), [("box".to_string(), -0.2), ("mug".to_string(), 0.0)]);
+        // A box asked for is seen with confidence, so the low-scored box stays out.
+        assert_eq!(classes(rcv.detect_for_request(&frame, Some("box")).expect("runs")), [("box".to_string(), -0.2)]);
+        // Mode 2 (the target only) takes the same floor.
+        assert_eq!(classes(rcv.detect(&frame, Some("mug")).expect("runs")), [("mug".to_string(), 0.0)]);
+        // With the floor at `min_score` the mug is not found.
+        let strict = Rcv { config: RcvConfig { min_requested_score: 0.25, ..RcvConfig::default() }, ..rcv };
+        assert!(strict.detect(&frame, Some("mug")).expect("runs").detections.is_empty());
     }
 }

@@ -70,7 +70,7 @@ pub const MAX_OCCLUDED_OUTLINE: f64 = 0.05;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
-/// spheres' and containers' boxes refined from their points and the table
+/// spheres', containers' and flat rings' boxes refined from their points and the table
 /// ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer,
 /// and every upright box but a curved object's grown down onto the table
@@ -564,7 +564,7 @@ fn one_trial(
     // Detects and plans on a frame of the cell as it is now.
     let mut perception = SimPerception::with_detectors(cell.clone(), models.cloned(), rcv_config(None, Some(&base_from_camera))?);
     let mut perceive_and_plan = |result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
-        let mut perceived = perception.perceive()?;
+        let mut perceived = perception.perceive(Some(target.class.name()))?;
         perceived.drop_own_gripper(&(base_from_camera.inverse() * cell.arm().tool_pose()?));
         let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         let start = Instant::now();
@@ -861,7 +861,7 @@ mod tests {
         let context = scene_context(&base_from_camera, scene.table.height);
         let cell = SimCell::new(scene.clone(), request.seed);
         let mut perception = SimPerception::new(cell, rcv_config(None, Some(&base_from_camera)).expect("config"));
-        let perceived = perception.perceive().expect("perceives");
+        let perceived = perception.perceive(None).expect("perceives");
         let target = scene.object(TARGET_ID).expect("target");
         let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         let (index, _) = objects

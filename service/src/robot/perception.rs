@@ -57,8 +57,10 @@ pub fn detection_points(frame: &RgbdFrame, detection: &Detection3d) -> Vec<Point
 
 /// A source of 3D detections.
 pub trait Perception: Send {
-    /// Takes a frame now and runs RCV on it.
-    fn perceive(&mut self) -> anyhow::Result<Perceived>;
+    /// Takes a frame now and runs RCV on it for every object; a `requested`
+    /// class is looked for down to RCV's `min_requested_score`
+    /// ([`Rcv::detect_for_request`]).
+    fn perceive(&mut self, requested: Option<&str>) -> anyhow::Result<Perceived>;
 }
 
 /// The simulated cell's camera, with the simulator's labels or the trained models as 2D detectors.
@@ -87,14 +89,14 @@ impl SimPerception {
 }
 
 impl Perception for SimPerception {
-    fn perceive(&mut self) -> anyhow::Result<Perceived> {
+    fn perceive(&mut self, requested: Option<&str>) -> anyhow::Result<Perceived> {
         let rendered = self.cell.render_now();
         if let Some(models) = &self.models {
-            return run_rcv(rendered.frame, models, models, &self.config);
+            return run_rcv(rendered.frame, models, models, &self.config, requested);
         }
         let mask = &rendered.instances;
         let detector = GroundTruthDetector::new(mask.width, mask.height, mask.ids.clone(), object_classes(&rendered.truth))?;
-        run_rcv(rendered.frame, &detector, &detector, &self.config)
+        run_rcv(rendered.frame, &detector, &detector, &self.config, requested)
     }
 }
 
@@ -176,16 +178,22 @@ impl CameraPerception {
 }
 
 impl Perception for CameraPerception {
-    fn perceive(&mut self) -> anyhow::Result<Perceived> {
+    fn perceive(&mut self, requested: Option<&str>) -> anyhow::Result<Perceived> {
         let frame = self.camera.next_frame().context("the camera gave no frame")?;
-        run_rcv(frame, &self.detectors, &self.detectors, &self.config)
+        run_rcv(frame, &self.detectors, &self.detectors, &self.config, requested)
     }
 }
 
-fn run_rcv(frame: RgbdFrame, image_detector: &dyn Detector2d, view_detector: &dyn Detector2d, config: &RcvConfig) -> anyhow::Result<Perceived> {
+fn run_rcv(
+    frame: RgbdFrame,
+    image_detector: &dyn Detector2d,
+    view_detector: &dyn Detector2d,
+    config: &RcvConfig,
+    requested: Option<&str>,
+) -> anyhow::Result<Perceived> {
     let rcv = Rcv { image_detector, view_detector, config: config.clone() };
     let start = Instant::now();
-    let detections = rcv.detect(&frame, None)?.detections;
+    let detections = rcv.detect_for_request(&frame, requested)?.detections;
     Ok(Perceived { frame, detections, rcv_ms: start.elapsed().as_secs_f64() * 1000.0 })
 }
 
@@ -215,14 +223,14 @@ mod tests {
         let cell = SimCell::new(generate(&request).expect("scene").scene, 4);
         let (camera, view) = model_paths();
         let mut perception = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models/ load (run scripts/setup.sh for ONNX Runtime)");
-        let perceived = perception.perceive().expect("perceives");
+        let perceived = perception.perceive(None).expect("perceives");
         assert!(perceived.detections.iter().any(|d| d.class == "large_cylinder"), "{:?}", perceived.detections);
 
         // The gripper hangs in the top of the image at the home pose; whatever the
         // models call it, after the self-filter nothing is reported where it is.
         let cell = SimCell::new(generate(&request).expect("scene").scene, 4);
         let camera_from_tool = cell.scene_now().camera.base_from_camera.inverse() * cell.arm().tool_pose().expect("pose");
-        let mut perceived = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models").perceive().expect("perceives");
+        let mut perceived = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models").perceive(None).expect("perceives");
         let on_gripper = |p: &Perceived| {
             p.detections.iter().filter(|d| is_own_gripper(&detection_points(&p.frame, d), &camera_from_tool, &XARM_GRIPPER)).count()
         };

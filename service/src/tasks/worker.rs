@@ -287,7 +287,7 @@ impl Worker {
 
     /// Perceive: RCV on a fresh frame; the target is the best detection of the class (and colour).
     fn perceive(&mut self, task: &Task) -> anyhow::Result<Step<(Perceived, usize)>> {
-        let mut perceived = match self.station.perception.perceive() {
+        let mut perceived = match self.station.perception.perceive(Some(&task.item.class)) {
             Ok(p) => p,
             Err(error) => return Ok(Err(Ending::Failed(format!("The camera view could not be used: {error:#}.")))),
         };
