@@ -59,6 +59,18 @@ pub trait Detector2d: Send + Sync {
         images.iter().map(|image| self.detect(image)).collect()
     }
 
+    /// Detections of `class` only, each scored by that class's own score and
+    /// kept from `min_score` up, below the detector's usual threshold where it
+    /// can: where a detector scores every class of a candidate box (YOLO's
+    /// independent class scores), a box whose best class is another still
+    /// counts for `class`. Used for a class a user asked for that [`detect`](Self::detect)
+    /// does not find with confidence: an object half hidden behind another
+    /// scores low, often lower than for a look-alike. Detectors with one class
+    /// per box filter [`detect`](Self::detect)'s.
+    fn detect_class(&self, image: &DetectorImage<'_>, class: &str, min_score: f64) -> Result<Vec<Detection2d>, DetectorError> {
+        Ok(self.detect(image)?.into_iter().filter(|d| d.class == class && d.score >= min_score).collect())
+    }
+
     /// A short name for reports (`"ground-truth"`, a model file name).
     fn name(&self) -> String;
 }

@@ -332,7 +332,15 @@ fn resize_rgb(image: &RgbImage, width: u32, height: u32) -> Vec<u8> {
 /// Decodes one image's rows of a YOLO output into detections in input pixels,
 /// keeping those scoring at least `score_threshold`. `data` is that image's slice
 /// of the output (`candidates x (5 + C)` for v5, `(4 + C) x candidates` for v8).
-pub fn decode(data: &[f32], layout: OutputLayout, candidates: usize, classes: &[String], score_threshold: f64) -> Vec<Detection2d> {
+/// Each candidate takes its best class, or with `only_class` that class's own score.
+pub fn decode(
+    data: &[f32],
+    layout: OutputLayout,
+    candidates: usize,
+    classes: &[String],
+    score_threshold: f64,
+    only_class: Option<usize>,
+) -> Vec<Detection2d> {
     let c = classes.len();
     let mut out = Vec::new();
     for i in 0..candidates {
@@ -341,7 +349,7 @@ pub fn decode(data: &[f32], layout: OutputLayout, candidates: usize, classes: &[
             OutputLayout::YoloV8 => (Box::new(|k| data[k * candidates + i]), 4),
         };
         let mut best = (0usize, f32::NEG_INFINITY);
-        for k in 0..c {
+        for k in only_class.map_or(0..c, |k| k..k + 1) {
             let s = get(offset + k);
             if s > best.1 {
                 best = (k, s);
@@ -769,6 +777,17 @@ impl OnnxDetector {
     /// Runs one batch (at most the model's fixed batch size) through the
     /// session on a `canvas` that holds every image ([`Self::canvas_for`]).
     fn run_chunk(&self, images: &[DetectorImage<'_>], canvas: (u32, u32), preferred_session: usize) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
+        self.run_chunk_for(images, canvas, preferred_session, None)
+    }
+
+    /// [`Self::run_chunk`], each candidate scored for `only_class` from `min_score` up where one is given ([`decode`]).
+    fn run_chunk_for(
+        &self,
+        images: &[DetectorImage<'_>],
+        canvas: (u32, u32),
+        preferred_session: usize,
+        only_class: Option<(usize, f64)>,
+    ) -> Result<Vec<Vec<Detection2d>>, OnnxError> {
         let run_error = |message: String| OnnxError::Run { model: self.model_name.clone(), message };
         let (w, h) = canvas;
         let batch = self.fixed_batch.unwrap_or(images.len()).max(images.len());
@@ -801,7 +820,7 @@ impl OnnxDetector {
             .enumerate()
             .map(|(i, fit)| {
                 let slice = &values[i * per_image..(i + 1) * per_image];
-                let found: Vec<Detection2d> = decode(slice, layout, candidates, &self.classes, self.config.score_threshold)
+                let found: Vec<Detection2d> = decode(slice, layout, candidates, &self.classes, only_class.map_or(self.config.score_threshold, |c| c.1), only_class.map(|c| c.0))
                     .into_iter()
                     .map(|d| Detection2d { bbox: fit.to_image(&d.bbox), ..d })
                     .filter(|d| d.bbox.area() > 0.0)
@@ -864,6 +883,12 @@ impl Detector2d for OnnxDetector {
     fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
         let image = std::slice::from_ref(image);
         Ok(self.run_chunk(image, self.canvas_for(image), 0)?.pop().unwrap_or_default())
+    }
+
+    fn detect_class(&self, image: &DetectorImage<'_>, class: &str, min_score: f64) -> Result<Vec<Detection2d>, DetectorError> {
+        let Some(index) = self.classes.iter().position(|c| c == class) else { return Ok(Vec::new()) };
+        let image = std::slice::from_ref(image);
+        Ok(self.run_chunk_for(image, self.canvas_for(image), 0, Some((index, min_score)))?.pop().unwrap_or_default())
     }
 
     fn detect_batch(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, DetectorError> {
@@ -975,6 +1000,10 @@ impl CameraAndViewDetectors {
 impl Detector2d for CameraAndViewDetectors {
     fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
         self.route(image).detect(image)
+    }
+
+    fn detect_class(&self, image: &DetectorImage<'_>, class: &str, min_score: f64) -> Result<Vec<Detection2d>, DetectorError> {
+        self.route(image).detect_class(image, class, min_score)
     }
 
     fn detect_batch(&self, images: &[DetectorImage<'_>]) -> Result<Vec<Vec<Detection2d>>, DetectorError> {
@@ -1103,8 +1132,8 @@ mod tests {
         // Two candidates: (cx 10, cy 20, w 4, h 6) class b, and a weak one.
         let v5 = [10.0, 20.0, 4.0, 6.0, 0.9, 0.1, 0.8, 50.0, 50.0, 2.0, 2.0, 0.2, 0.5, 0.1];
         let v8 = [10.0, 50.0, 20.0, 50.0, 4.0, 2.0, 6.0, 2.0, 0.1 * 0.9, 0.5, 0.8 * 0.9, 0.1];
-        let a = decode(&v5, OutputLayout::YoloV5, 2, &classes, 0.25);
-        let b = decode(&v8, OutputLayout::YoloV8, 2, &classes, 0.25);
+        let a = decode(&v5, OutputLayout::YoloV5, 2, &classes, 0.25, None);
+        let b = decode(&v8, OutputLayout::YoloV8, 2, &classes, 0.25, None);
         assert_eq!(a.len(), 1);
         assert_eq!(a[0].class, "b");
         assert!((a[0].score - 0.72).abs() < 1e-6);
@@ -1112,5 +1141,13 @@ mod tests {
         assert_eq!(b.len(), 2, "v8 has no objectness: the second candidate scores 0.5");
         assert_eq!(b[0].bbox, a[0].bbox);
         assert!((b[0].score - a[0].score).abs() < 1e-6);
+        // For class a alone the first candidate scores a's own 0.09 and
+        // drops out; the second, best at a (0.5), stays.
+        let only_a = decode(&v8, OutputLayout::YoloV8, 2, &classes, 0.05, Some(0));
+        assert_eq!(only_a.len(), 2);
+        assert!(only_a.iter().all(|d| d.class == "a"));
+        assert!((only_a[0].score - 0.09).abs() < 1e-6 && (only_a[1].score - 0.5).abs() < 1e-6);
+        assert_eq!(only_a[0].bbox, a[0].bbox);
+        assert_eq!(decode(&v8, OutputLayout::YoloV8, 2, &classes, 0.25, Some(0)).len(), 1);
     }
 }

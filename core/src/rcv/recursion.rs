@@ -59,12 +59,17 @@ pub struct RcvConfig {
     /// Camera-image detections below this score are ignored.
     pub min_score: f64,
     /// **(decision, beyond the thesis)** When a class is asked for and no
-    /// camera-image detection of it reaches `min_score`, its detections down
-    /// to this score are taken instead: a request names what the user knows is
-    /// there, and an object half hidden behind another scores low (on 92
-    /// trials with about 50% occlusion the camera model scored 5 of the 16
-    /// targets it missed at 0.13-0.24, on the target). Set it to `min_score`
-    /// to turn this off.
+    /// camera-image detection of it reaches `min_score`, the image is scored
+    /// for that class alone ([`Detector2d::detect_class`]) and its detections
+    /// down to this score are taken: a request names what the user knows is
+    /// there, and an object half hidden behind another scores low, often
+    /// lower than for a look-alike class. Chosen on `sim grasp-trials
+    /// --occlusion 0.5` (seeds 4000-4099): of the 16 targets the camera model
+    /// missed, 0.1 found 6 and 0.05 found 11 (one of them 17 cm off, on a
+    /// neighbour). The price: asked for a class absent from the scene (716
+    /// requests on held-out scenes 60000-60039), 0.05 finds something 20
+    /// times (2.8%), 0.1 9 times (1.3%); the service says when it fetches
+    /// an object it is not sure of. Set it to `min_score` to turn this off.
     pub min_requested_score: f64,
     /// **(decision)** When a pseudo-view shows no object of the frustum's class,
     /// take its detections of any class instead: the points were chosen by the
@@ -98,7 +103,7 @@ impl Default for RcvConfig {
             segmentation_margin_m: 0.015,
             nms_iou: 0.3,
             min_score: 0.25,
-            min_requested_score: 0.1,
+            min_requested_score: 0.05,
             view_class_fallback: true,
             gravity_in_camera: None,
             threads: 1,
@@ -275,7 +280,7 @@ fn coarse_or_empty(points: &[ColoredPoint]) -> OrientedBox3 {
 impl Rcv<'_> {
     /// Detects every object (`target` = `None`) or only objects of class
     /// `target` (mode 2), the target's camera detections down to
-    /// `min_requested_score` where none reaches `min_score`.
+    /// `min_requested_score` where none reaches `min_score` (see there).
     pub fn detect(&self, frame: &RgbdFrame, target: Option<&str>) -> Result<RcvOutput, DetectorError> {
         self.detect_filtered(frame, target, target)
     }
@@ -294,13 +299,15 @@ impl Rcv<'_> {
         let start = Instant::now();
         let mut image_detections = self.image_detector.detect(&DetectorImage::plain(&frame.color))?;
         timings.image_detector_ms += ms_since(start);
-        image_detections.retain(|d| target.is_none_or(|t| d.class == t));
-        let is_requested = |d: &Detection2d| requested.is_some_and(|r| d.class == r);
-        let requested_seen = image_detections.iter().any(|d| is_requested(d) && d.score >= self.config.min_score);
-        image_detections.retain(|d| {
-            let floor = if is_requested(d) && !requested_seen { self.config.min_requested_score } else { self.config.min_score };
-            d.score >= floor
-        });
+        image_detections.retain(|d| target.is_none_or(|t| d.class == t) && d.score >= self.config.min_score);
+        // A requested class not seen with confidence: the image again, scored for that class alone.
+        if let Some(requested) = requested.filter(|r| !image_detections.iter().any(|d| d.class == *r)) {
+            let start = Instant::now();
+            let mut found = self.image_detector.detect_class(&DetectorImage::plain(&frame.color), requested, self.config.min_requested_score)?;
+            timings.image_detector_ms += ms_since(start);
+            found.retain(|d| d.class == requested && d.score >= self.config.min_requested_score);
+            image_detections.extend(found);
+        }
         image_detections.sort_by(|a, b| b.score.total_cmp(&a.score));
 
         let detections = self.detect_in_frustums(frame, &image_detections, &mut timings)?;

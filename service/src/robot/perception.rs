@@ -246,6 +246,30 @@ mod tests {
     }
 
     #[test]
+    fn a_half_hidden_object_is_found_when_it_is_asked_for() {
+        use robot_io::sim::scene_generator::TARGET_ID;
+        // A banana half behind a large box (a scene of the occlusion trials):
+        // the camera model scores it under RCV's `min_score`.
+        let generated = generate(&SceneRequest { target_occlusion: Some(0.5), ..SceneRequest::new(4069, 2) }).expect("scene");
+        let truth = generated.scene.object(TARGET_ID).expect("the banana").clone();
+        assert_eq!(truth.class, ObjectClass::Banana);
+        let camera_from_base = generated.scene.camera.base_from_camera.inverse();
+        let centre = camera_from_base * truth.box_in_base().center;
+        let (camera, view) = model_paths();
+        let cell = SimCell::new(generated.scene, 4069);
+        let mut perception = SimPerception::with_models(cell, &camera, &view, RcvConfig::default()).expect("models");
+        let unasked = perception.perceive(None).expect("perceives");
+        assert!(unasked.detections.iter().all(|d| d.class != "banana"), "{:?}", unasked.detections);
+        let asked = perception.perceive(Some("banana")).expect("perceives");
+        let banana = asked.detections.iter().find(|d| d.class == "banana").expect("found when asked for");
+        assert!(banana.score < RcvConfig::default().min_score && banana.score >= RcvConfig::default().min_requested_score);
+        let off = (banana.box_in_camera.center - centre).norm();
+        assert!(off < 0.03, "the banana's box is {off} m off it");
+        // The scene's other object is still there for the collision checks.
+        assert!(asked.detections.iter().any(|d| d.class == "large_box"), "{:?}", asked.detections);
+    }
+
+    #[test]
     fn the_shipped_8_bit_models_find_what_their_float_originals_find() {
         // The defaults are quantized copies (scripts/quantize_detectors.py); on
         // simulated frames from seeds that neither saw (calibration used

@@ -17,7 +17,7 @@ use handover_core::draw::draw_box_3d;
 use handover_core::grasp::{Grasp, GraspRecord, ObjectGrasps};
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::oriented_box::{BoxRecord, OrientedBox3};
-use handover_core::rcv::recursion::Detection3d;
+use handover_core::rcv::recursion::{Detection3d, RcvConfig};
 use nalgebra::{Isometry3, Translation3, Vector3};
 use robot_io::arm::MotionLimits;
 use robot_io::sim::kinematics::XArm7Kinematics;
@@ -311,6 +311,16 @@ impl Worker {
             },
             None => candidates.iter().copied().max_by(|a, b| perceived.detections[*a].score.total_cmp(&perceived.detections[*b].score)).unwrap_or(candidates[0]),
         };
+        // Found only because it was asked for (RCV's `min_requested_score`): say so.
+        let score = perceived.detections[target].score;
+        if score < RcvConfig::default().min_score {
+            let percent = (score * 100.0).round();
+            let message = format!(
+                "I am not sure that is the {}: it is partly hidden or unclear ({percent}% sure). Fetching it; stop me if it is the wrong one.",
+                task.item.label
+            );
+            self.say(task.id, "progress", message)?;
+        }
         Ok(Ok((perceived, target)))
     }
 
