@@ -59,7 +59,8 @@
 //!   long box's, and the box around it is then wider than the object. The
 //!   seen top covers the footprint only when nothing hides part of it, so the
 //!   caller refits a box only where its outline in the image borders nothing
-//!   nearer ([`crate::occlusion`]).
+//!   nearer ([`crate::occlusion`]); where it does, the caller may take the
+//!   box's longer level side as cut short ([`lengthen_hidden_side`]).
 //!
 //! Other families are returned unchanged.
 
@@ -581,6 +582,26 @@ fn gauss_newton_circle(points: &[(f64, f64)], start: (f64, f64, f64)) -> (f64, f
     if circle.iter().all(|v| v.is_finite()) && circle.z > 0.0 { (circle.x, circle.y, circle.z) } else { start }
 }
 
+/// A box-shaped object partly hidden by something nearer, its longer side
+/// across gravity taken as at least `at_least_m` long **(decision, beyond the
+/// thesis)**: the box bounds the seen part, and an occluder most often cuts
+/// the longer side short (a medicine box 110 mm long seen 69 mm long, then
+/// grasped across that side). Grown about its centre, so that grasps close
+/// across the other side. A box whose horizontal sides both already reach
+/// `at_least_m`, or that has no side across gravity, is returned as it was.
+pub fn lengthen_hidden_side(bbox: &OrientedBox3, gravity: &Vector3<f64>, at_least_m: f64) -> OrientedBox3 {
+    let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
+    let m = bbox.rotation.matrix();
+    let horizontal: Vec<usize> = (0..3).filter(|i| m.column(*i).dot(&g).abs() < std::f64::consts::FRAC_1_SQRT_2).collect();
+    let Some(&longer) = horizontal.iter().max_by(|a, b| bbox.size[**a].total_cmp(&bbox.size[**b])) else { return *bbox };
+    if horizontal.len() < 2 || bbox.size[longer] >= at_least_m {
+        return *bbox;
+    }
+    let mut size = bbox.size;
+    size[longer] = at_least_m;
+    OrientedBox3 { size, ..*bbox }
+}
+
 /// A box axis within this angle of gravity counts as vertical for [`rest_on_table`], degrees.
 pub const UPRIGHT_TOLERANCE_DEG: f64 = 10.0;
 /// [`rest_on_table`] closes gaps up to this size under a box, metres; a larger
@@ -1004,6 +1025,23 @@ mod tests {
         assert!(centre_offset < 1e-6, "on the body's axis: {:?}", done.center);
         // With the fruit's ratio the same fit would be refused as implausible.
         assert!(!plausible(0.037, 0.059, PLAUSIBLE_RATIO) && plausible(0.037, 0.059, RIM_PLAUSIBLE_RATIO));
+    }
+
+    #[test]
+    fn a_half_hidden_box_has_its_longer_level_side_taken_past_the_stroke() {
+        // A medicine box lying flat (gravity +y), seen 69 x 25 x 56 mm, turned 30 degrees about the vertical.
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.5);
+        let seen = OrientedBox3 { center: Point3::new(0.0, 0.4, 0.6), size: Vector3::new(0.069, 0.025, 0.056), rotation: turn };
+        let done = lengthen_hidden_side(&seen, &Vector3::y(), 0.1);
+        assert_eq!(done.size, Vector3::new(0.1, 0.025, 0.056), "the longer level side, not the height");
+        assert_eq!((done.center, done.rotation), (seen.center, seen.rotation), "grown about its centre");
+        // A tall box standing: its height is not a level side.
+        let standing = OrientedBox3 { size: Vector3::new(0.06, 0.19, 0.07), rotation: Rotation3::identity(), ..seen };
+        assert_eq!(lengthen_hidden_side(&standing, &Vector3::y(), 0.1).size, Vector3::new(0.06, 0.19, 0.1));
+        // Long enough already, or no gravity: unchanged.
+        let long = OrientedBox3 { size: Vector3::new(0.12, 0.025, 0.056), ..seen };
+        assert_eq!(lengthen_hidden_side(&long, &Vector3::y(), 0.1), long);
+        assert_eq!(lengthen_hidden_side(&seen, &Vector3::zeros(), 0.1), seen);
     }
 
     #[test]

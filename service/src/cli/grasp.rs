@@ -11,7 +11,7 @@ use handover_core::grasp::{
     antipodal_object_grasps,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
-use handover_core::grasp::box_refinement::{refine_box_with_points, rest_on_table};
+use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_with_points, rest_on_table};
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
@@ -68,11 +68,18 @@ pub fn scene_context(base_from_camera: &Isometry3<f64>, table_z: f64) -> SceneCo
 /// of its outline in the image borders something nearer ([`occluded_outline_fraction`]).
 pub const MAX_OCCLUDED_OUTLINE: f64 = 0.05;
 
+/// A box more occluded than that has its longer horizontal side taken as at
+/// least this long ([`lengthen_hidden_side`]): past the gripper's stroke, so
+/// it is not closed across.
+pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
+
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
 /// spheres', containers' and flat rings' boxes refined from their points and the table
 /// ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
-/// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer,
+/// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
+/// (where more does, their longer level side taken as at least
+/// [`HIDDEN_SIDE_AT_LEAST_M`]),
 /// and every upright box but a curved object's grown down onto the table
 /// when it floats just above it ([`rest_on_table`]).
 pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &SceneContext) -> Vec<SceneObject> {
@@ -94,7 +101,7 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     // A box's footprint comes from its seen top, which an occluder cuts short.
                     let top_hidden = || occluded_outline_fraction(&frame.depth_m, &d.pixels).is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let refined = if family == ShapeFamily::Box && top_hidden() {
-                        symmetric
+                        lengthen_hidden_side(&symmetric, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
                     } else {
                         refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref())
                     };
