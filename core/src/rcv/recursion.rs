@@ -69,7 +69,7 @@ pub struct RcvConfig {
     /// neighbour). The price: asked for a class absent from the scene (716
     /// requests on held-out scenes 60000-60039), 0.05 finds something 20
     /// times (2.8%), 0.1 9 times (1.3%); the service says when it fetches
-    /// an object it is not sure of. Set it to `min_score` to turn this off.
+    /// an object it is not sure of. Above 1 it finds nothing more.
     pub min_requested_score: f64,
     /// **(decision)** When a pseudo-view shows no object of the frustum's class,
     /// take its detections of any class instead: the points were chosen by the
