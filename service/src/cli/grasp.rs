@@ -910,7 +910,8 @@ mod tests {
             assert!(within(planned.1, truth.1) && within(planned.0, truth.0), "seed {seed}: {planned:?} against {truth:?}");
         }
         // 40% hidden behind a bottle, the seen top is no footprint: the box
-        // stays RCV's (grown onto the table).
+        // stays RCV's (grown onto the table), its longer level side taken
+        // as cut short (the phone is 15 cm long).
         let request = SceneRequest {
             classes: vec![ObjectClass::Phone, ObjectClass::WaterBottle],
             target_occlusion: Some(0.4),
@@ -921,7 +922,9 @@ mod tests {
         let generated = generate(&request).expect("scene");
         let base_from_camera = generated.scene.camera.base_from_camera;
         let context = scene_context(&base_from_camera, generated.scene.table.height);
-        let kept = rest_on_table(&detection.box_in_camera, &context.gravity, context.table.as_ref().expect("table"));
+        let lengthened = lengthen_hidden_side(&detection.box_in_camera, &context.gravity, HIDDEN_SIDE_AT_LEAST_M);
+        let kept = rest_on_table(&lengthened, &context.gravity, context.table.as_ref().expect("table"));
         assert!((base_from_camera * kept.center - planned.center).norm() < 1e-9 && (kept.size - planned.size).norm() < 1e-9, "{kept:?} {planned:?}");
+        assert!((footprint(&planned).0 - HIDDEN_SIDE_AT_LEAST_M).abs() < 1e-9, "seen shorter than 10 cm: {planned:?}");
     }
 }
