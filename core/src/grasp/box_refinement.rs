@@ -749,28 +749,12 @@ mod tests {
 
     #[test]
     fn a_cups_rim_seen_through_depth_noise_is_centred_between_its_edges() {
-        use rand::SeedableRng;
-        use rand_distr::{Distribution, Normal};
         // A cup on the table (camera y = 0.5), 45 degrees under the camera:
         // rim 8 cm up, its top between radii 30.7 and 33.7 mm, and the walls
         // under it, each point moved along its ray by depth noise of 1.5 mm.
         let (r_in, r_out, height) = (0.0307, 0.0337, 0.08);
         let axis = Point3::new(0.0, 0.5 - height, 0.5);
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let noise = Normal::new(0.0, 0.0015).expect("a spread");
-        let mut points = Vec::new();
-        for i in 0..720 {
-            let a = std::f64::consts::TAU * i as f64 / 720.0;
-            let radial = Vector3::new(a.cos(), 0.0, a.sin());
-            let top = (0..7).map(|k| axis + radial * (r_in + (r_out - r_in) * k as f64 / 6.0));
-            let walls = (1..=20).flat_map(|k| {
-                let down = Vector3::y() * (0.001 * k as f64);
-                [(axis + radial * r_out + down, radial), (axis + radial * r_in + down, -radial)]
-            });
-            let facing = walls.filter(|(p, normal)| normal.dot(&(Point3::origin() - p)) > 0.0).map(|(p, _)| p);
-            points.extend(top.chain(facing));
-        }
-        let points: Vec<Point3<f64>> = points.into_iter().map(|p| p + p.coords.normalize() * noise.sample(&mut rng)).collect();
+        let points = seen_hollow_ring(axis, (r_in, r_out), (7, 20, 0.02), 0.0015, 7, |_| true);
         let seen = OrientedBox3 { center: Point3::new(0.002, 0.5 - height / 2.0, 0.498), size: Vector3::new(0.066, height, 0.066), rotation: Rotation3::identity() };
         let done = refine_box_with_points(&seen, ShapeFamily::Container, &points, &Vector3::y(), Some(&table()));
         let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
@@ -792,23 +776,39 @@ mod tests {
     /// noise of 1 mm, without those nearer the camera than `hidden_before_z`
     /// (an occluder in front).
     fn seen_tape(axis: &Point3<f64>, hidden_before_z: f64) -> Vec<Point3<f64>> {
+        let height = 0.047;
+        seen_hollow_ring(axis - Vector3::y() * height, (0.035, 0.05), (16, 40, height), 0.001, 11, |p| p.z >= hidden_before_z)
+    }
+
+    /// The points a camera at the origin sees of a hollow ring standing
+    /// upright (gravity +y): its top between radii `r_in` and `r_out` around
+    /// `top_centre` (`top_steps` across, 720 around) and its inner and outer
+    /// walls down to `wall_depth` under it (`wall_steps` heights), those
+    /// `keep` lets through, each moved along its ray by depth noise of
+    /// `noise_m` (seeded with `seed`).
+    fn seen_hollow_ring(
+        top_centre: Point3<f64>,
+        (r_in, r_out): (f64, f64),
+        (top_steps, wall_steps, wall_depth): (usize, usize, f64),
+        noise_m: f64,
+        seed: u64,
+        keep: impl Fn(&Point3<f64>) -> bool,
+    ) -> Vec<Point3<f64>> {
         use rand::SeedableRng;
         use rand_distr::{Distribution, Normal};
-        let (r_in, r_out, height) = (0.035, 0.05, 0.047);
-        let top_centre = axis - Vector3::y() * height;
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let noise = Normal::new(0.0, 0.001).expect("a spread");
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, noise_m).expect("a spread");
         let mut points = Vec::new();
         for i in 0..720 {
             let a = std::f64::consts::TAU * i as f64 / 720.0;
             let radial = Vector3::new(a.cos(), 0.0, a.sin());
-            let top = (0..16).map(|k| top_centre + radial * (r_in + (r_out - r_in) * k as f64 / 15.0));
-            let walls = (1..=40).flat_map(|k| {
-                let down = Vector3::y() * (height * k as f64 / 40.0);
+            let top = (0..top_steps).map(|k| top_centre + radial * (r_in + (r_out - r_in) * k as f64 / (top_steps - 1) as f64));
+            let walls = (1..=wall_steps).flat_map(|k| {
+                let down = Vector3::y() * (wall_depth * k as f64 / wall_steps as f64);
                 [(top_centre + radial * r_out + down, radial), (top_centre + radial * r_in + down, -radial)]
             });
             let facing = walls.filter(|(p, normal)| normal.dot(&(Point3::origin() - p)) > 0.0).map(|(p, _)| p);
-            points.extend(top.chain(facing).filter(|p| p.z >= hidden_before_z));
+            points.extend(top.chain(facing).filter(|p| keep(p)));
         }
         points.into_iter().map(|p| p + p.coords.normalize() * noise.sample(&mut rng)).collect()
     }
