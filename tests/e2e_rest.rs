@@ -458,6 +458,7 @@ fn a_direct_handover_tracks_the_hand_and_releases_into_it() {
     add_standard_users(dir.path());
     let server = support::start(dir.path(), SPEED);
     let ann = server.login("ann", "ann-pass-12");
+    let rest = server.get("/api/v1/robot", Some(&ann)).body["tcp_position_m"].clone();
     let understood = server.send("POST", "/api/v1/understand", Some(&ann), &json!({"text": "hand me the water bottle into my hand please"}));
     assert_eq!(understood.body["mode"], "direct", "{}", understood.text);
     let booked = server.send("POST", "/api/v1/tasks", Some(&ann), &json!({"item": "water_bottle", "mode": "direct", "path": "via_fixed_pose"}));
@@ -470,6 +471,8 @@ fn a_direct_handover_tracks_the_hand_and_releases_into_it() {
     assert!(messages.iter().any(|m| m.starts_with("I handed you")), "{messages:?}");
     let robot = server.get("/api/v1/robot", Some(&ann)).body;
     assert_eq!(robot["holding"], false, "the gripper let go: {robot:#}");
+    let from_rest: f64 = (0..3).map(|i| (robot["tcp_position_m"][i].as_f64().unwrap() - rest[i].as_f64().unwrap()).powi(2)).sum::<f64>().sqrt();
+    assert!(from_rest < 0.005, "the arm went back to its rest position: {from_rest} m from it, {robot:#}");
 }
 
 /// A request spoken with espeak-ng, or `None` (with the reason printed) when speech input cannot

@@ -45,6 +45,13 @@
 //!   from its edges as for a rim, the radius its outer edge. A tape half
 //!   hidden behind a neighbour had RCV's box 16-23 mm off its centre, and its
 //!   rim pinches missed the wall.
+//! - **Cylinder** standing on its end (bottles, jars, cans): a circle
+//!   through the body between [`BODY_BAND`]'s heights, under a bottle's
+//!   shoulder and a jar's lid, refined to the points' distances
+//!   ([`refine_circle_geometrically`]: on the near half a camera sees,
+//!   Kasa's circle came out 5 mm small on a 29 mm can). A large cylinder half hidden behind a
+//!   neighbour had RCV's box 7-8 mm narrow and off its axis, which put a
+//!   side pinch's finger inside it.
 //! - **Box** (phone, book, medicine box): a box standing on one of its faces
 //!   is rebuilt on its footprint, the smallest rectangle holding the points
 //!   in its upper half ([`FOOTPRINT_HEIGHT_FRACTION`]; see
@@ -111,10 +118,24 @@ pub fn refine_box_with_points(
         ShapeFamily::Sphere => fit_upright(&near, &frame, bbox, table, Band::Middle),
         ShapeFamily::Container => fit_upright(&near, &frame, bbox, table, Band::Rim),
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
+        ShapeFamily::Cylinder if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
         _ => None,
     };
     fitted.unwrap_or(*bbox)
+}
+
+/// The heights, as fractions of an upright cylinder's, between which its
+/// body's circle is fitted: above the foot and under a water bottle's
+/// shoulder (at 0.68 of its height), a pill bottle's cap (0.78) and a jar's
+/// lid (0.8).
+pub const BODY_BAND: (f64, f64) = (0.25, 0.65);
+
+/// Whether the box's longest edge is within [`UPRIGHT_TOLERANCE_DEG`] of `g`
+/// (a cylinder standing on its end).
+fn stands_upright(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
+    let longest = bbox.size.imax();
+    bbox.rotation.matrix().column(longest).dot(g).abs() >= UPRIGHT_TOLERANCE_DEG.to_radians().cos()
 }
 
 /// A ring's axis (its box's shortest edge) within this angle of gravity
@@ -190,6 +211,9 @@ enum Band {
     /// Within [`MIDDLE_BAND_FRACTION`] of the height around mid-height: a
     /// fruit's widest circle.
     Middle,
+    /// From [`BODY_BAND`]'s lower to its upper fraction of the height: an
+    /// upright cylinder's body, under a bottle's shoulder and a jar's lid.
+    Body,
 }
 
 /// The object stood upright: its top from the points, its bottom on the
@@ -208,11 +232,13 @@ fn fit_upright(
             let half = (MIDDLE_BAND_FRACTION * top).max(0.003);
             (top / 2.0 - half, top / 2.0 + half)
         }
+        Band::Body => (BODY_BAND.0 * top, BODY_BAND.1 * top),
     };
     let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= lo && q.z <= hi).map(|q| (q.x, q.y)).collect();
     let (cx, cy, radius) = fit_circle(&ring)?;
     let (cx, cy, radius) = match band {
         Band::Middle => recentre_on_apex(&local, top, &ring, (cx, cy, radius)),
+        Band::Body => refine_circle_geometrically(&ring, (cx, cy, radius)),
         Band::Rim | Band::RingFace => {
             let camera = table_coords(&Point3::origin(), frame, table);
             let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y));
@@ -226,7 +252,7 @@ fn fit_upright(
     let reference = horizontal_half_extent(bbox, frame);
     let ratio = match band {
         Band::Rim => RIM_PLAUSIBLE_RATIO,
-        Band::RingFace | Band::Middle => PLAUSIBLE_RATIO,
+        Band::RingFace | Band::Middle | Band::Body => PLAUSIBLE_RATIO,
     };
     if !plausible(radius, reference, ratio) {
         return None;
@@ -489,6 +515,73 @@ pub fn fit_circle(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     (r2 > 0.0).then(|| (k.x + mx, k.y + my, r2.sqrt()))
 }
 
+/// Gauss-Newton steps of [`refine_circle_geometrically`].
+const GEOMETRIC_CIRCLE_STEPS: usize = 10;
+
+/// The circle through 2D points that minimises the points' distances to it
+/// (Gauss-Newton from `start`, e.g. Kasa's [`fit_circle`]): Kasa's algebraic
+/// fit draws a circle through a noisy arc of under half a turn too small,
+/// which is all a camera sees of a cylinder's body. Points more than
+/// [`CIRCLE_OUTLIER_SIGMAS`] robust sigmas (from the median residual) off
+/// the circle are left out and it is fitted again, up to
+/// [`CIRCLE_TRIM_ROUNDS`] times: a neighbour's points in the band pulled a
+/// jar's circle 17 mm off.
+pub fn refine_circle_geometrically(points: &[(f64, f64)], start: (f64, f64, f64)) -> (f64, f64, f64) {
+    let mut circle = gauss_newton_circle(points, start);
+    // Points far off the circle (a neighbour's, flying pixels) are left out of the next fit.
+    let mut kept_count = points.len();
+    for _ in 0..CIRCLE_TRIM_ROUNDS {
+        let residuals: Vec<f64> = points.iter().map(|(x, y)| ((x - circle.0).hypot(y - circle.1) - circle.2).abs()).collect();
+        let spread = percentile(residuals.clone(), 0.5) * MAD_TO_SIGMA;
+        let limit = (CIRCLE_OUTLIER_SIGMAS * spread).max(CIRCLE_MIN_OUTLIER_M);
+        let kept: Vec<(f64, f64)> = points.iter().zip(&residuals).filter(|(_, r)| **r <= limit).map(|(p, _)| *p).collect();
+        if kept.len() < MIN_FIT_POINTS / 3 || kept.len() == kept_count {
+            break;
+        }
+        kept_count = kept.len();
+        circle = gauss_newton_circle(&kept, circle);
+    }
+    circle
+}
+
+/// Rounds of leaving out the points far off the circle and fitting again.
+const CIRCLE_TRIM_ROUNDS: usize = 4;
+
+/// The median absolute residual times this estimates a normal spread's sigma.
+const MAD_TO_SIGMA: f64 = 1.4826;
+/// [`refine_circle_geometrically`] leaves out points farther off the first
+/// circle than this many sigmas, or than [`CIRCLE_MIN_OUTLIER_M`] if more.
+const CIRCLE_OUTLIER_SIGMAS: f64 = 3.0;
+const CIRCLE_MIN_OUTLIER_M: f64 = 0.002;
+
+fn gauss_newton_circle(points: &[(f64, f64)], start: (f64, f64, f64)) -> (f64, f64, f64) {
+    let mut circle = nalgebra::Vector3::new(start.0, start.1, start.2);
+    for _ in 0..GEOMETRIC_CIRCLE_STEPS {
+        let mut normal = Matrix3::zeros();
+        let mut rhs = Vector3::zeros();
+        for (x, y) in points {
+            let (dx, dy) = (x - circle.x, y - circle.y);
+            let d = dx.hypot(dy);
+            if d < 1e-12 {
+                continue;
+            }
+            // Residual d - r, and its gradient in (cx, cy, r).
+            let jacobian = Vector3::new(-dx / d, -dy / d, -1.0);
+            normal += jacobian * jacobian.transpose();
+            rhs -= jacobian * (d - circle.z);
+        }
+        let Some(step) = normal.cholesky().map(|c| c.solve(&rhs)) else { break };
+        if !step.iter().all(|v| v.is_finite()) {
+            break;
+        }
+        circle += step;
+        if step.norm() < 1e-7 {
+            break;
+        }
+    }
+    if circle.iter().all(|v| v.is_finite()) && circle.z > 0.0 { (circle.x, circle.y, circle.z) } else { start }
+}
+
 /// A box-shaped object partly hidden by something nearer, its longer side
 /// across gravity taken as at least `at_least_m` long **(decision, beyond the
 /// thesis)**: the box bounds the seen part, and an occluder most often cuts
@@ -563,6 +656,36 @@ mod tests {
             .collect();
         let (x, y, r) = fit_circle(&points).expect("fit");
         assert!((x - 0.1).abs() < 1e-9 && (y + 0.2).abs() < 1e-9 && (r - 0.04).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_noisy_short_arc_gets_its_circle_back_from_the_distances_not_kasas_fit() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // 150 degrees of a 29 mm circle with 1.5 mm of radial noise.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let noise = Normal::new(0.0, 0.0015).expect("a spread");
+        let points: Vec<(f64, f64)> = (0..300)
+            .map(|i| {
+                let a = 150f64.to_radians() * i as f64 / 299.0;
+                let r = 0.029 + noise.sample(&mut rng);
+                (0.1 + r * a.cos(), 0.2 + r * a.sin())
+            })
+            .collect();
+        let kasa = fit_circle(&points).expect("a circle");
+        let (x, y, r) = refine_circle_geometrically(&points, kasa);
+        assert!((x - 0.1).hypot(y - 0.2) < 5e-4 && (r - 0.029).abs() < 5e-4, "({x}, {y}) r {r}");
+        // Kasa's algebraic fit on the same arc is pulled smaller.
+        assert!(kasa.2 < r - 5e-4, "Kasa {} against {r}", kasa.2);
+        // A neighbour's points 1-2 cm outside the arc are left out.
+        let mut crowded = points.clone();
+        crowded.extend((0..40).map(|i| (0.1 + 0.04 + 0.0003 * i as f64, 0.2 + 0.01 + 0.0002 * i as f64)));
+        let (x, y, r) = refine_circle_geometrically(&crowded, fit_circle(&crowded).expect("a circle"));
+        assert!((x - 0.1).hypot(y - 0.2) < 5e-4 && (r - 0.029).abs() < 5e-4, "with a neighbour: ({x}, {y}) r {r}");
+        // Exact points stay where they are.
+        let exact: Vec<(f64, f64)> = (0..30).map(|i| (0.04 * (i as f64 * 0.1).cos(), 0.04 * (i as f64 * 0.1).sin())).collect();
+        let (x, y, r) = refine_circle_geometrically(&exact, (0.003, -0.002, 0.035));
+        assert!(x.abs() < 1e-9 && y.abs() < 1e-9 && (r - 0.04).abs() < 1e-9);
     }
 
     #[test]
@@ -828,6 +951,43 @@ mod tests {
         // A tape standing on its edge (the box's shortest edge level) is left as it was.
         let on_edge = OrientedBox3 { size: Vector3::new(0.047, 0.1, 0.1), ..seen };
         assert_eq!(refine_box_with_points(&on_edge, ShapeFamily::Ring, &points, &Vector3::y(), Some(&table())), on_edge);
+    }
+
+    #[test]
+    fn a_bottle_half_hidden_below_gets_its_axis_and_radius_from_its_body() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A water bottle standing on the table (camera y = 0.5) at depth 0.5:
+        // body radius 35 mm up to 0.68 of its 21 cm, a neck of 15 mm above,
+        // the points seen from the camera at the origin with 1 mm of depth
+        // noise, and its lower 40% hidden behind something in front.
+        let (radius, neck, height) = (0.035, 0.015, 0.21);
+        let axis = Point3::new(-0.02, 0.5, 0.5);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        let noise = Normal::new(0.0, 0.001).expect("a spread");
+        let mut points = Vec::new();
+        for i in 0..360 {
+            let a = std::f64::consts::TAU * i as f64 / 360.0;
+            let radial = Vector3::new(a.cos(), 0.0, a.sin());
+            for k in 0..=105 {
+                let up = height * k as f64 / 105.0;
+                let r = if up < 0.68 * height { radius } else { neck };
+                let p = axis - Vector3::y() * up + radial * r;
+                if up >= 0.4 * height && radial.dot(&(Point3::origin() - p)) > 0.0 {
+                    points.push(p + p.coords.normalize() * noise.sample(&mut rng));
+                }
+            }
+        }
+        // RCV's box: 7 mm too narrow and 8 mm towards the camera.
+        let seen = OrientedBox3 { center: axis + Vector3::new(0.0, -height / 2.0, -0.008), size: Vector3::new(0.063, height, 0.063), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
+        let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
+        assert!(off < 1.5e-3, "{:?} is {off} m off the axis", done.center);
+        assert!((done.size.x - 2.0 * radius).abs() < 2e-3 && (done.size.z - 2.0 * radius).abs() < 2e-3, "the body: {:?}", done.size);
+        assert!((done.size.y - height).abs() < 2e-3, "its height: {:?}", done.size);
+        // A bottle lying on its side (the box's longest edge level) is left as it was.
+        let lying = OrientedBox3 { size: Vector3::new(height, 0.07, 0.07), ..seen };
+        assert_eq!(refine_box_with_points(&lying, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table())), lying);
     }
 
     #[test]

@@ -137,7 +137,31 @@ impl SharedArm {
         self.start_move(pose, limits)?;
         let distance = (self.tool_pose()?.translation.vector - pose.translation.vector).norm();
         // Generous: the whole move at a tenth of the speed limit, plus 10 s.
-        let timeout = 10.0 + 10.0 * distance / limits.max_speed_m_s.max(1e-3);
+        self.wait_for_move(10.0 + 10.0 * distance / limits.max_speed_m_s.max(1e-3), interrupted)
+    }
+
+    /// Moves the joints to `joints` (rad) at a peak joint speed of `max_joint_speed_rad_s` and
+    /// waits until the arm is there, checking the stop flag and `interrupted` as
+    /// [`SharedArm::move_and_wait`] does.
+    pub fn move_joints_and_wait(
+        &self,
+        joints: &robot_io::arm::JointPositions,
+        max_joint_speed_rad_s: f64,
+        interrupted: &dyn Fn() -> bool,
+    ) -> Result<(), MotionError> {
+        if self.stop.is_stopped() {
+            return Err(MotionError::Stopped);
+        }
+        let now = self.joint_positions()?;
+        self.lock().move_joints(joints, max_joint_speed_rad_s)?;
+        let largest_turn = now.iter().zip(joints).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        self.wait_for_move(10.0 + 10.0 * largest_turn / max_joint_speed_rad_s.max(1e-3), interrupted)
+    }
+
+    /// Polls a started move every [`MOTION_POLL`] until it ends, halting the arm on a stop, on
+    /// `interrupted`, or after `timeout_s`.
+    fn wait_for_move(&self, timeout_s: f64, interrupted: &dyn Fn() -> bool) -> Result<(), MotionError> {
+        let timeout = timeout_s;
         let started = std::time::Instant::now();
         loop {
             if self.stop.is_stopped() {
@@ -265,5 +289,27 @@ mod tests {
             watcher.join().expect("watcher")
         });
         assert_eq!(seen.as_deref(), Some("stop pressed by Ann"));
+    }
+
+    #[test]
+    fn a_joint_move_ends_at_its_joints_and_is_refused_while_stopped() {
+        use robot_io::sim::arm::{HOME_JOINTS, SimArm};
+        use robot_io::sim::clock::SimClock;
+        let clock = SimClock::new();
+        let _time = robot_io::sim::realtime::RealTimeClock::start(clock.clone(), 50.0).expect("clock");
+        let arm = SharedArm::new(Box::new(SimArm::new(clock)), Arc::new(StopFlag::default()));
+        let mut bent = HOME_JOINTS;
+        bent[0] += 0.4;
+        bent[3] -= 0.3;
+        arm.move_joints_and_wait(&bent, 1.0, &|| false).expect("joint move");
+        let reached = arm.joint_positions().expect("joints");
+        let off = reached.iter().zip(&bent).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(off < 1e-6, "ended {off} rad from the target: {reached:?}");
+
+        arm.stop_flag().stop_because("test");
+        assert!(matches!(arm.move_joints_and_wait(&HOME_JOINTS, 1.0, &|| false), Err(MotionError::Stopped)));
+        assert_eq!(arm.joint_positions().expect("joints"), reached, "a refused move does not move");
+        arm.stop_flag().resume();
+        assert!(matches!(arm.move_joints_and_wait(&HOME_JOINTS, 1.0, &|| true), Err(MotionError::Interrupted)), "an interruption halts it");
     }
 }

@@ -37,6 +37,12 @@ const GRASPS_PER_DETECTION: usize = 2;
 const DETECTION_ATTEMPTS: usize = 2;
 /// Speed of the last few centimetres to and from an object, m/s.
 const APPROACH_SPEED_M_S: f64 = 0.08;
+/// How far the tool backs off along its approach axis before a joint move home, m.
+const RETREAT_M: f64 = 0.08;
+/// The farthest the tool centre point gets from any joint's axis, m (the flange's reach,
+/// `robot_io::sim::kinematics::REACH_M`, plus the gripper): a joint turning at w rad/s moves the
+/// tool at most this times w.
+const TOOL_LEVER_M: f64 = 1.0;
 
 /// Shared robot status, written by the worker and the stop/resume operations.
 #[derive(Debug, Clone)]
@@ -210,6 +216,30 @@ impl Worker {
 
     fn move_to(&self, pose: &Isometry3<f64>, limits: &MotionLimits, what: &str) -> Step<()> {
         self.station.arm.move_and_wait(pose, limits, &self.interrupted()).map_err(|e| motion_ending(e, what, &self.context.control))
+    }
+
+    /// Back to the rest position: in a straight line where the arm's kinematics can follow one
+    /// (checked before anything moves); otherwise straight back along the tool's approach axis by
+    /// [`RETREAT_M`], away from whatever the fingers just let go of, and from there a joint move,
+    /// whose path no joint limit can cut, at a joint speed that keeps the tool within `limits`.
+    fn go_home(&self, limits: &MotionLimits) -> Step<()> {
+        const WHAT: &str = "going back to the rest position";
+        let home = self.station.geometry.home;
+        let (Ok(now), Ok(joints)) = (self.station.arm.tool_pose(), self.station.arm.joint_positions()) else {
+            return self.move_to(&home, limits, WHAT);
+        };
+        if self.follows(&now, &joints, &[home]) {
+            return self.move_to(&home, limits, WHAT);
+        }
+        let retreat = now * Translation3::new(0.0, 0.0, -RETREAT_M);
+        if self.follows(&now, &joints, &[retreat]) {
+            self.move_to(&retreat, limits, WHAT)?;
+        }
+        let Ok(home_joints) = self.kinematics.inverse(&home, &robot_io::sim::arm::HOME_JOINTS) else {
+            return self.move_to(&home, limits, WHAT);
+        };
+        let joint_speed = limits.max_speed_m_s / TOOL_LEVER_M;
+        self.station.arm.move_joints_and_wait(&home_joints, joint_speed, &self.interrupted()).map_err(|e| motion_ending(e, WHAT, &self.context.control))
     }
 
     fn run_task(&mut self, id: i64) -> anyhow::Result<()> {
@@ -469,8 +499,7 @@ impl Worker {
         self.gripper_open().map_err(|e| Ending::Failed(format!("{e:#}")))?;
         self.placed_at = Some(place);
         self.move_to(&raised(&place, 0.10), &slow, "moving back from the platform")?;
-        let home = self.station.geometry.home;
-        self.move_to(&home, limits, "going back to the rest position")?;
+        self.go_home(limits)?;
         Ok(())
     }
 
@@ -554,8 +583,7 @@ impl Worker {
         }
         self.gripper_open()?;
         self.placed_at = None;
-        let home = self.station.geometry.home;
-        if let Err(e) = self.move_to(&home, limits, "going back to the rest position") {
+        if let Err(e) = self.go_home(limits) {
             return Ok(Err(e));
         }
         Ok(Ok(()))
@@ -636,7 +664,7 @@ impl Worker {
             }
             Ending::Canceled(by) => {
                 self.put_back_if_holding(task)?;
-                let _ = self.move_to(&self.station.geometry.home, &self.limits(task), "going back to the rest position");
+                let _ = self.go_home(&self.limits(task));
                 self.change(
                     task.id,
                     TaskChange {
@@ -654,7 +682,7 @@ impl Worker {
             }
             Ending::Failed(reason) => {
                 self.put_back_if_holding(task)?;
-                let _ = self.move_to(&self.station.geometry.home, &self.limits(task), "going back to the rest position");
+                let _ = self.go_home(&self.limits(task));
                 self.change(
                     task.id,
                     TaskChange {
@@ -729,7 +757,7 @@ impl Worker {
         } else {
             false
         };
-        let _ = self.move_to(&self.station.geometry.home, &limits, "going back to the rest position");
+        let _ = self.go_home(&limits);
         self.placed_at = None;
         let message = if returned {
             format!("Put the {} back where it was. Fetching the right item next.", describe(task))
