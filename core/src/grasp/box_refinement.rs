@@ -62,6 +62,9 @@
 //!   nearer ([`crate::occlusion`]); where it does, the caller may take the
 //!   box's longer level side as cut short ([`lengthen_hidden_side`]).
 //!
+//! - **Curved** lying on the table (cucumber, banana) with its box turned
+//!   about its length: turned back level ([`level_lying_fruit`]).
+//!
 //! Other families are returned unchanged.
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
@@ -120,6 +123,7 @@ pub fn refine_box_with_points(
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
         ShapeFamily::Cylinder if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
+        ShapeFamily::Curved => level_lying_fruit(&near, bbox, &g, table),
         _ => None,
     };
     fitted.unwrap_or(*bbox)
@@ -275,6 +279,54 @@ fn fit_upright(
         }
     }
     Some(OrientedBox3 { center, size: Vector3::new(2.0 * radius, top, 2.0 * radius), rotation: *frame })
+}
+
+/// A curved fruit's long axis within this angle of level counts as lying on the table, degrees.
+pub const LYING_TOLERANCE_DEG: f64 = 20.0;
+
+/// A lying fruit's box whose thinner section edge is within this angle of vertical is left as it was, degrees.
+pub const LEVEL_SECTION_TOLERANCE_DEG: f64 = 10.0;
+
+/// A curved fruit lying on the table (its box's longest edge within
+/// [`LYING_TOLERANCE_DEG`] of level) whose box is turned about that edge
+/// (its more vertical section edge more than [`LEVEL_SECTION_TOLERANCE_DEG`]
+/// off vertical, or the longer of the two), the box turned back so that
+/// one side is level and one vertical: the height its points' top
+/// ([`TOP_PERCENTILE`]) over the table, the level width the larger of the
+/// box's two other edges and that height, the bottom on the table. A cucumber's section is
+/// nearly round, and RCV's box of it can come turned by any angle about its
+/// length (45 degrees seen, the thickness axis then half way to level): the
+/// curved generator closes across the thickness from its face, so every
+/// grasp's lower finger then went into the table. `None` where the box
+/// does not lie or is level already, or the top is implausible for its
+/// section. A level box is kept as it is: grown onto the table, a fruit's
+/// box moved its grasps (see `scene_objects` in the service).
+fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane) -> Option<OrientedBox3> {
+    let longest = bbox.size.imax();
+    let axis = bbox.rotation.matrix().column(longest).into_owned();
+    if axis.dot(g).abs() > LYING_TOLERANCE_DEG.to_radians().sin() {
+        return None;
+    }
+    let m = bbox.rotation.matrix();
+    let [upper, level] = {
+        let [a, b] = [(longest + 1) % 3, (longest + 2) % 3];
+        if m.column(a).dot(g).abs() >= m.column(b).dot(g).abs() { [a, b] } else { [b, a] }
+    };
+    if m.column(upper).dot(g).abs() >= LEVEL_SECTION_TOLERANCE_DEG.to_radians().cos() && bbox.size[upper] <= bbox.size[level] {
+        return None;
+    }
+    let along = (axis - g * axis.dot(g)).try_normalize(1e-9)?;
+    let frame = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[along, *g, along.cross(g)]));
+    let (_, top) = on_the_table(points, &frame, table)?;
+    let section = (0..3).filter(|i| *i != longest).map(|i| bbox.size[i]);
+    let (thinner, wider) = section.fold((f64::INFINITY, 0.0_f64), |(lo, hi), e| (lo.min(e), hi.max(e)));
+    if !plausible(top, (thinner * wider).sqrt(), PLAUSIBLE_RATIO) {
+        return None;
+    }
+    let start = table_coords(&bbox.center, &frame, table);
+    let center = from_table_coords(&Vector3::new(start.x, start.y, top / 2.0), &frame, table);
+    // At least as wide as high, so that the aligned frame's thickness axis is the vertical one.
+    Some(OrientedBox3 { center, size: Vector3::new(bbox.size[longest], top, wider.max(top)), rotation: frame })
 }
 
 /// A box's points at least this fraction of its height above the table are
@@ -1042,6 +1094,46 @@ mod tests {
         let long = OrientedBox3 { size: Vector3::new(0.12, 0.025, 0.056), ..seen };
         assert_eq!(lengthen_hidden_side(&long, &Vector3::y(), 0.1), long);
         assert_eq!(lengthen_hidden_side(&seen, &Vector3::zeros(), 0.1), seen);
+    }
+
+    #[test]
+    fn a_cucumbers_box_turned_about_its_length_is_turned_back_level() {
+        use crate::grasp::frame_alignment::align_object_frame;
+        // A cucumber of 24 mm radius and 18 cm lying along the camera's x on the table (y = 0.5),
+        // seen from the camera at the origin: the half of its surface facing the camera.
+        let radius = 0.024;
+        let axis_centre = Point3::new(0.02, 0.5 - radius, 0.7);
+        let mut points = Vec::new();
+        for i in 0..60 {
+            let x = -0.09 + 0.18 * i as f64 / 59.0;
+            for j in 0..72 {
+                let a = std::f64::consts::TAU * j as f64 / 72.0;
+                let normal = Vector3::new(0.0, a.sin(), a.cos());
+                let p = axis_centre + Vector3::new(x, 0.0, 0.0) + normal * radius;
+                if normal.dot(&(Point3::origin() - p)) > 0.0 {
+                    points.push(p);
+                }
+            }
+        }
+        // RCV's box, turned by 45 degrees about the cucumber's length.
+        let turned = Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_4);
+        let seen = OrientedBox3 { center: axis_centre, size: Vector3::new(0.18, 0.05, 0.054), rotation: turned };
+        let done = refine_box_with_points(&seen, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table()));
+        let m = done.rotation.matrix();
+        let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("an axis");
+        assert!(m.column(vertical).y.abs() > 1.0 - 1e-9, "one side vertical: {m}");
+        assert!((done.size[vertical] - 2.0 * radius).abs() < 1e-3, "its height the cucumber's: {:?}", done.size);
+        assert!((m.column(done.size.imax()).x.abs() - 1.0).abs() < 1e-9 && (done.size.max() - 0.18).abs() < 1e-12, "its length kept");
+        assert!((done.center - axis_centre).norm() < 1e-3, "resting on the table about the axis: {:?}", done.center);
+        // The curved generator's thickness axis is then the vertical one: its grasps come from above.
+        let frame = align_object_frame(&done, ShapeFamily::Curved, &Vector3::y_axis()).expect("a frame");
+        assert!((frame.scene_from_object.rotation * Vector3::y()).y > 1.0 - 1e-9);
+
+        // A box already level with its thinner side vertical is left as it was; so is a cucumber standing on its end.
+        let level = OrientedBox3 { size: Vector3::new(0.18, 0.046, 0.05), rotation: Rotation3::identity(), ..seen };
+        assert_eq!(refine_box_with_points(&level, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table())), level);
+        let standing = OrientedBox3 { size: Vector3::new(0.05, 0.18, 0.05), rotation: Rotation3::identity(), ..seen };
+        assert_eq!(refine_box_with_points(&standing, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table())), standing);
     }
 
     #[test]

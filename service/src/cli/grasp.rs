@@ -75,8 +75,8 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
-/// spheres', containers' and flat rings' boxes refined from their points and the table
-/// ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
+/// spheres', containers', flat rings', upright cylinders' and turned lying fruits' boxes refined
+/// from their points and the table ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
 /// (where more does, their longer level side taken as at least
 /// [`HIDDEN_SIDE_AT_LEAST_M`]),
@@ -105,9 +105,10 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     } else {
                         refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref())
                     };
-                    // Curved objects keep their box: their generator fits the
-                    // points inside it, and a box grown to the table moved their
-                    // grasps (12 more failed trials in 500 with it).
+                    // Curved objects' level boxes are not grown to the table:
+                    // their generator fits the points inside the box, and a box
+                    // grown to the table moved their grasps (12 more failed
+                    // trials in 500 with it).
                     match &context.table {
                         Some(table) if family != ShapeFamily::Curved => rest_on_table(&refined, &context.gravity, table),
                         _ => refined,
