@@ -103,12 +103,12 @@ fn bench(c: &mut Criterion) {
     let gravity = nalgebra::Unit::new_normalize(ctx.gravity);
     let mut group = c.benchmark_group("grasp");
 
-    let (_, candidates) = generate_candidates(&objects[0], &gravity, None, &config).expect("box candidates");
-    let (_, bottle) = generate_candidates(&objects[1], &gravity, None, &config).expect("bottle candidates");
+    let (_, candidates) = generate_candidates(&objects[0], &gravity, None, None, &config).expect("box candidates");
+    let (_, bottle) = generate_candidates(&objects[1], &gravity, None, None, &config).expect("bottle candidates");
     println!("candidates: box {}, bottle {}", candidates.len(), bottle.len());
 
     group.bench_function("generate_box_504", |b| {
-        b.iter(|| generate_candidates(black_box(&objects[0]), &gravity, None, &config).map(|(_, g)| g.len()))
+        b.iter(|| generate_candidates(black_box(&objects[0]), &gravity, None, None, &config).map(|(_, g)| g.len()))
     });
     group.bench_function("object_box_504_generate_filter_collide_score", |b| {
         b.iter(|| object_grasps(black_box(&objects), 0, &ctx, &config, &AnyPoseReachable).map(|g| g.grasps.len()))

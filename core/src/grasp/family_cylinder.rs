@@ -87,6 +87,7 @@ mod tests {
             frame: &f,
             points_in_object: &[],
             gravity_in_object: Vector3::y_axis(),
+            viewpoint_in_object: None,
             max_depth_m: 0.04,
             density: SamplingDensity { candidates_per_object: 400, seed: 3 },
         };

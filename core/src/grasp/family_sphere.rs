@@ -145,6 +145,7 @@ mod tests {
             frame: &f,
             points_in_object: &[],
             gravity_in_object: gravity,
+            viewpoint_in_object: None,
             max_depth_m: 0.04,
             density: SamplingDensity { candidates_per_object: 300, seed: 0 },
         };
@@ -176,6 +177,7 @@ mod tests {
             frame: &f,
             points_in_object: &[],
             gravity_in_object: Vector3::y_axis(),
+            viewpoint_in_object: None,
             max_depth_m: 0.04,
             density: SamplingDensity { candidates_per_object: 300, seed: 0 },
         };

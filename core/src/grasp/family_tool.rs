@@ -156,6 +156,7 @@ mod tests {
             frame: &f,
             points_in_object: &points,
             gravity_in_object: Vector3::z_axis(),
+            viewpoint_in_object: None,
             max_depth_m: 0.04,
             density: SamplingDensity::default(),
         };

@@ -105,6 +105,8 @@ pub struct GeneratorInput<'a> {
     pub points_in_object: &'a [Point3<f64>],
     /// Gravity ("down") in the object frame.
     pub gravity_in_object: Unit<Vector3<f64>>,
+    /// The camera that saw the object, in the object frame, when known.
+    pub viewpoint_in_object: Option<Point3<f64>>,
     /// The gripper's maximum grasp depth: no candidate's depth exceeds it, or
     /// the palm would run into the object.
     pub max_depth_m: f64,

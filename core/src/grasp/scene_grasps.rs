@@ -119,12 +119,16 @@ pub struct SceneContext {
     /// Maps scene-frame points to the robot base frame (`base_from_camera`
     /// for camera detections); reachability is asked in the base frame.
     pub base_from_scene: Isometry3<f64>,
+    /// Where the camera that saw the objects stands, scene frame (the origin
+    /// for RCV's camera-frame detections); `None` when it is not known. The
+    /// rim generators order their pinches by it ([`super::family_container`]).
+    pub viewpoint: Option<Point3<f64>>,
 }
 
 impl SceneContext {
     /// A level camera (gravity +y), table under the objects, base = camera.
     pub fn level_camera() -> SceneContext {
-        SceneContext { gravity: Vector3::y(), table: None, base_from_scene: Isometry3::identity() }
+        SceneContext { gravity: Vector3::y(), table: None, base_from_scene: Isometry3::identity(), viewpoint: Some(Point3::origin()) }
     }
 }
 
@@ -385,7 +389,8 @@ fn points_off_table<'a>(points: &'a [Point3<f64>], table: Option<&TablePlane>) -
 
 /// The aligned frame and candidate grasps (scene frame, unscored, object
 /// index 0) of one object: its family's generator (Alg. 1-3, 6-9). With a
-/// `table`, points on it ([`TABLE_POINTS_HEIGHT_M`]) are not the object's.
+/// `table`, points on it ([`TABLE_POINTS_HEIGHT_M`]) are not the object's;
+/// `viewpoint` is [`SceneContext::viewpoint`].
 ///
 /// # Errors
 ///
@@ -395,6 +400,7 @@ pub fn generate_candidates(
     object: &SceneObject,
     gravity: &Unit<Vector3<f64>>,
     table: Option<&TablePlane>,
+    viewpoint: Option<&Point3<f64>>,
     config: &GoalGraspConfig,
 ) -> Result<(ObjectFrame, Vec<Grasp>), InfeasibleReason> {
     let family = ShapeFamily::of_class(&object.class).ok_or(InfeasibleReason::UnknownClass)?;
@@ -404,6 +410,7 @@ pub fn generate_candidates(
         frame: &frame,
         points_in_object: &points,
         gravity_in_object: frame.direction_in_object(gravity),
+        viewpoint_in_object: viewpoint.map(|v| frame.scene_from_object.inverse_transform_point(v)),
         max_depth_m: config.collision.gripper.max_grasp_depth_m,
         density: config.density,
     };
@@ -446,7 +453,7 @@ pub fn object_grasps(
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_confidence(object.score).map_err(fail)?;
-    let (frame, candidates) = generate_candidates(object, &gravity, context.table.as_ref(), config).map_err(fail)?;
+    let (frame, candidates) = generate_candidates(object, &gravity, context.table.as_ref(), context.viewpoint.as_ref(), config).map_err(fail)?;
     filter_and_score(
         objects,
         index,
@@ -558,6 +565,12 @@ pub(crate) fn filter_and_score(
     Ok(ObjectGrasps { object: index, class: object.class.clone(), family, grasps, counts })
 }
 
+/// Scores closer than this count as equal when grasps are sorted
+/// **(decision)**: a symmetric object's grasps score the same but for
+/// rounding, and the generator's order among them is a preference (the rim
+/// generators put the rim's far side first, [`super::family_container::far_side_first`]).
+pub const SCORE_RESOLUTION: f64 = 1e-9;
+
 /// The scored grasps sorted best first and kept where the arm reaches both
 /// the pre-grasp and the grasp, at most [`GoalGraspConfig::max_grasps`] of
 /// them; the unreachable ones are counted. Inverse kinematics is the
@@ -569,7 +582,9 @@ fn reachable_best_first(
     reach: &dyn Reachability,
     counts: &mut RejectionCounts,
 ) -> Vec<Grasp> {
-    scored.sort_by(|a, b| b.score.total_cmp(&a.score));
+    // A stable sort on scores rounded to SCORE_RESOLUTION: equal grasps keep their generator's order.
+    let rounded = |g: &Grasp| (g.score / SCORE_RESOLUTION).round();
+    scored.sort_by(|a, b| rounded(b).total_cmp(&rounded(a)));
     let gripper = &config.collision.gripper;
     let limit = config.max_grasps.unwrap_or(usize::MAX);
     let mut grasps = Vec::with_capacity(scored.len().min(limit));

@@ -52,8 +52,8 @@ fn reachable(kinematics: &XArm7Kinematics) -> impl Fn(&Isometry3<f64>) -> bool +
     move |base_from_tool: &Isometry3<f64>| kinematics.inverse(base_from_tool, &HOME_JOINTS).is_ok()
 }
 
-/// Gravity and the table plane in the camera frame, from the camera's pose
-/// (base frame z up, table top at `table_z`).
+/// Gravity, the table plane and the camera (its origin) in the camera frame,
+/// from the camera's pose (base frame z up, table top at `table_z`).
 pub fn scene_context(base_from_camera: &Isometry3<f64>, table_z: f64) -> SceneContext {
     let camera_from_base = base_from_camera.inverse();
     let up = camera_from_base.rotation * Vector3::z();
@@ -61,6 +61,7 @@ pub fn scene_context(base_from_camera: &Isometry3<f64>, table_z: f64) -> SceneCo
         gravity: -up,
         table: Some(TablePlane { point: camera_from_base * Point3::new(0.0, 0.0, table_z), up: Unit::new_normalize(up) }),
         base_from_scene: *base_from_camera,
+        viewpoint: Some(Point3::origin()),
     }
 }
 
