@@ -16,7 +16,9 @@ fn grasp_writes_scored_grasps_with_tool_poses_and_explains_an_absent_target() {
     let grasps = json["grasps"].as_array().expect("grasps");
     assert!(!grasps.is_empty());
     let scores: Vec<f64> = grasps.iter().map(|g| g["score"].as_f64().expect("score")).collect();
-    assert!(scores.windows(2).all(|w| w[0] >= w[1]), "best first: {scores:?}");
+    // Best first; scores within SCORE_RESOLUTION count as equal and keep the generator's order.
+    let tie = handover_core::grasp::scene_grasps::SCORE_RESOLUTION;
+    assert!(scores.windows(2).all(|w| w[0] >= w[1] - tie), "best first: {scores:?}");
     for g in grasps {
         assert!(g["width"].as_f64().expect("width") <= 0.085 + 1e-9);
         assert_eq!(g["rotation"].as_array().expect("rows").len(), 3);

@@ -186,6 +186,7 @@ mod tests {
     use super::*;
     use crate::grasp::AnyPoseReachable;
     use crate::oriented_box::OrientedBox3;
+    use crate::grasp::scene_grasps::SCORE_RESOLUTION;
     use nalgebra::Rotation3;
 
     /// Points and exact outward normals on all six faces of a box.
@@ -259,7 +260,7 @@ mod tests {
             assert!(g.approach().y > -0.05, "never from below");
             assert!(g.score <= 0.9 + 1e-12);
         }
-        assert!(result.grasps.windows(2).all(|w| w[0].score >= w[1].score));
+        assert!(result.grasps.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION));
         // Without points there is no baseline.
         let bare = vec![SceneObject::new("anything", 0.9, b)];
         let err =

@@ -25,7 +25,7 @@
 //! Sampling: `candidates_per_object` points on a Fibonacci sphere (evenly
 //! spread, deterministic), one pose each; for an elongated fruit a quarter of
 //! them in each of the four vertical half-planes, from the table's level up
-//! to nearly straight down.
+//! to nearly straight down. The highest come first ([`highest_first`]).
 
 use nalgebra::{Point3, Vector3};
 
@@ -36,7 +36,10 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let h = input.frame.half_extents;
     let n = input.density.candidates_per_object.max(1);
     let gravity = input.gravity_in_object.into_inner();
-    let directions = if elongated(&h, &gravity) { principal_plane_directions(&gravity, n) } else { fibonacci_directions(n) };
+    let directions = highest_first(
+        if elongated(&h, &gravity) { principal_plane_directions(&gravity, n) } else { fibonacci_directions(n) },
+        &gravity,
+    );
     let mut grasps = Vec::with_capacity(directions.len());
     for direction in directions {
         let approach = -direction;
@@ -53,6 +56,20 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
         }
     }
     grasps
+}
+
+/// The directions (centre to grasp point) ordered from the highest, straight
+/// up, to the lowest **(decision, beyond Alg. 2)**. A round fruit's grasps all
+/// score the same (Eq. 6.5 is symmetric about its centre), so the first one
+/// the filters keep is the one tried; low on the fruit the fingers come close
+/// to the table and the palm to the fruit's hidden side. Highest first, the
+/// grasp trials held 3 more half-hidden lemons on seeds 4000-4099 (50%
+/// occlusion) than in the lattice's own order, which starts at the bottom,
+/// and no outcome changed on seeds 3000-3499, 7000-7499, 8000-8499 and
+/// 5000-5299. (Nearest the equator from above first held 1 more.)
+pub fn highest_first(mut directions: Vec<Vector3<f64>>, gravity: &Vector3<f64>) -> Vec<Vector3<f64>> {
+    directions.sort_by(|a, b| a.dot(gravity).total_cmp(&b.dot(gravity)));
+    directions
 }
 
 /// Horizontal half axes differing by more than this ratio make a fruit elongated.
@@ -166,6 +183,11 @@ mod tests {
                 assert!(g.closing().dot(&gravity).abs() < 1e-9);
             }
         }
+        // Highest first: the first grasp comes in from nearly straight above, the last from below,
+        // and the grasp points descend in between.
+        let height = |g: &Grasp| -g.translation.coords.dot(&gravity);
+        assert!(grasps[0].approach().dot(&gravity) > 0.99 && grasps[299].approach().dot(&gravity) < -0.99);
+        assert!(grasps.windows(2).all(|w| height(&w[0]) >= height(&w[1]) - 1e-12), "ordered by height");
     }
 
     #[test]

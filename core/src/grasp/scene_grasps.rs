@@ -275,7 +275,8 @@ pub struct ObjectGrasps {
     pub class: String,
     /// Its shape family (`None` for the point-level baseline).
     pub family: Option<ShapeFamily>,
-    /// The grasps (scene frame), sorted by score, best first; never empty.
+    /// The grasps (scene frame), sorted by score, best first (scores within
+    /// [`SCORE_RESOLUTION`] count as equal); never empty.
     pub grasps: Vec<Grasp>,
     /// What each stage dropped.
     pub counts: RejectionCounts,
@@ -894,7 +895,7 @@ mod tests {
             let found = result.unwrap_or_else(|e| panic!("{e}"));
             assert_eq!(found.object, i);
             assert!(found.counts.kept > 0 && found.counts.kept == found.grasps.len());
-            assert!(found.grasps.windows(2).all(|w| w[0].score >= w[1].score), "sorted");
+            assert!(found.grasps.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
             for grasp in &found.grasps {
                 assert_eq!(grasp.object, i);
                 assert!(approach_cosine_distance(grasp, &g) < config.filters.th0_cosine_distance);
