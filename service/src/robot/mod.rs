@@ -161,7 +161,6 @@ impl SharedArm {
     /// Polls a started move every [`MOTION_POLL`] until it ends, halting the arm on a stop, on
     /// `interrupted`, or after `timeout_s`.
     fn wait_for_move(&self, timeout_s: f64, interrupted: &dyn Fn() -> bool) -> Result<(), MotionError> {
-        let timeout = timeout_s;
         let started = std::time::Instant::now();
         loop {
             if self.stop.is_stopped() {
@@ -175,9 +174,9 @@ impl SharedArm {
             if !self.lock().is_moving()? {
                 return Ok(());
             }
-            if started.elapsed().as_secs_f64() > timeout {
+            if started.elapsed().as_secs_f64() > timeout_s {
                 let _ = self.lock().stop();
-                return Err(MotionError::Timeout(timeout));
+                return Err(MotionError::Timeout(timeout_s));
             }
             std::thread::sleep(MOTION_POLL);
         }
