@@ -302,12 +302,12 @@ pub const LEVEL_SECTION_TOLERANCE_DEG: f64 = 10.0;
 /// section. A level box is kept as it is: grown onto the table, a fruit's
 /// box moved its grasps (see `scene_objects` in the service).
 fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane) -> Option<OrientedBox3> {
+    let m = bbox.rotation.matrix();
     let longest = bbox.size.imax();
-    let axis = bbox.rotation.matrix().column(longest).into_owned();
+    let axis = m.column(longest).into_owned();
     if axis.dot(g).abs() > LYING_TOLERANCE_DEG.to_radians().sin() {
         return None;
     }
-    let m = bbox.rotation.matrix();
     let [upper, level] = {
         let [a, b] = [(longest + 1) % 3, (longest + 2) % 3];
         if m.column(a).dot(g).abs() >= m.column(b).dot(g).abs() { [a, b] } else { [b, a] }
@@ -318,8 +318,7 @@ fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f6
     let along = (axis - g * axis.dot(g)).try_normalize(1e-9)?;
     let frame = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[along, *g, along.cross(g)]));
     let (_, top) = on_the_table(points, &frame, table)?;
-    let section = (0..3).filter(|i| *i != longest).map(|i| bbox.size[i]);
-    let (thinner, wider) = section.fold((f64::INFINITY, 0.0_f64), |(lo, hi), e| (lo.min(e), hi.max(e)));
+    let (thinner, wider) = (bbox.size[upper].min(bbox.size[level]), bbox.size[upper].max(bbox.size[level]));
     if !plausible(top, (thinner * wider).sqrt(), PLAUSIBLE_RATIO) {
         return None;
     }

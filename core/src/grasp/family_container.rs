@@ -58,10 +58,11 @@ pub(crate) fn rim_grasps(input: &GeneratorInput<'_>, faces: &[f64], per_rim: usi
     let h = input.frame.half_extents;
     let radius = h.x.min(h.z);
     let depth = h.y.min(input.max_depth_m).min(RIM_DEPTH_M);
+    let angles = far_side_first(turn_angles(per_rim).collect(), input.viewpoint_in_object.as_ref());
     let mut grasps = Vec::with_capacity(faces.len() * per_rim);
     for face in faces {
         let approach = Vector3::new(0.0, -face, 0.0);
-        for theta in far_side_first(turn_angles(per_rim).collect(), input.viewpoint_in_object.as_ref()) {
+        for &theta in &angles {
             let radial = Vector3::new(theta.cos(), 0.0, theta.sin());
             let p = Point3::new(radius * radial.x, face * h.y, radius * radial.z);
             if let Some(g) = Grasp::from_axes(&approach, &-radial, p, width, depth) {
