@@ -62,6 +62,8 @@
 //!   nearer ([`crate::occlusion`]); where it does, the caller may take the
 //!   box's longer level side as cut short ([`lengthen_hidden_side`]).
 //!
+//! - **Tool** lying on the table (pen, screwdriver): its yaw, length and
+//!   round section from its points ([`fit_lying_tool`]).
 //! - **Curved** lying on the table (cucumber, banana) with its box turned
 //!   about its length: turned back level ([`level_lying_fruit`]).
 //!
@@ -123,6 +125,7 @@ pub fn refine_box_with_points(
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
         ShapeFamily::Cylinder if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
+        ShapeFamily::Tool => fit_lying_tool(&near, bbox, &g, table),
         ShapeFamily::Curved => level_lying_fruit(&near, bbox, &g, table),
         _ => None,
     };
@@ -326,6 +329,75 @@ fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f6
     let center = from_table_coords(&Vector3::new(start.x, start.y, top / 2.0), &frame, table);
     // At least as wide as high, so that the aligned frame's thickness axis is the vertical one.
     Some(OrientedBox3 { center, size: Vector3::new(bbox.size[longest], top, wider.max(top)), rotation: frame })
+}
+
+/// A lying tool's points lower than this over the table are left out of its
+/// fit, metres: the table's own points at the mask's edge.
+pub const TOOL_TABLE_BAND_M: f64 = 0.002;
+/// A lying tool's ends and near edge: this quantile of its points along and
+/// across its shaft, from the outside.
+pub const TOOL_EDGE_QUANTILE: f64 = 0.01;
+
+/// A tool lying on the table (its box's longest edge within
+/// [`LYING_TOLERANCE_DEG`] of level), rebuilt from its points: the shaft's
+/// yaw the principal axis of the points' spread over the table, its length
+/// between the points' ends ([`TOOL_EDGE_QUANTILE`]), its height the points'
+/// top ([`TOP_PERCENTILE`]) and its bottom on the table. A pen's and a
+/// screwdriver handle's section is round, so the box is as wide as it is
+/// high, and it is placed across from the edge of its upper half
+/// ([`FOOTPRINT_HEIGHT_FRACTION`]) nearer the camera: a camera above one
+/// side sees that flank's widest points at mid-height, and the far flank
+/// only near the top. A pen is a centimetre thick, and RCV's
+/// box of it came up to 15 degrees off its yaw and two to three times as
+/// wide: the pinches across that box closed on the shaft at two places along
+/// it, and slipped. `None` where the box does not lie, or the points' length
+/// is implausible for it.
+fn fit_lying_tool(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane) -> Option<OrientedBox3> {
+    let longest = bbox.size.imax();
+    if bbox.rotation.matrix().column(longest).dot(g).abs() > LYING_TOLERANCE_DEG.to_radians().sin() {
+        return None;
+    }
+    let frame = upright_frame(bbox, g);
+    let (local, top) = on_the_table(points, &frame, table)?;
+    let plan: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= TOOL_TABLE_BAND_M).map(|q| (q.x, q.y)).collect();
+    if plan.len() < MIN_FIT_POINTS {
+        return None;
+    }
+    let n = plan.len() as f64;
+    let (mx, my) = plan.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
+    let (sxx, sxy, syy) = plan.iter().fold((0.0, 0.0, 0.0), |(a, b, c), (x, y)| {
+        let (dx, dy) = (x - mx, y - my);
+        (a + dx * dx, b + dx * dy, c + dy * dy)
+    });
+    let (sin, cos) = (0.5 * (2.0 * sxy).atan2(sxx - syy)).sin_cos();
+    let along = |(x, y): (f64, f64)| (x - mx) * cos + (y - my) * sin;
+    let across = |(x, y): (f64, f64)| -(x - mx) * sin + (y - my) * cos;
+    let mut along_values: Vec<f64> = plan.iter().map(|p| along(*p)).collect();
+    along_values.sort_by(f64::total_cmp);
+    let (start, end) = (nearest_rank(&along_values, TOOL_EDGE_QUANTILE), nearest_rank(&along_values, 1.0 - TOOL_EDGE_QUANTILE));
+    if !plausible((end - start) / 2.0, bbox.size[longest] / 2.0, PLAUSIBLE_RATIO) {
+        return None;
+    }
+    // The near flank's widest points lie at mid-height; flying pixels at its silhouette lie lower.
+    let mut across_values: Vec<f64> =
+        local.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| across((q.x, q.y))).collect();
+    if across_values.is_empty() {
+        return None;
+    }
+    across_values.sort_by(f64::total_cmp);
+    let camera = table_coords(&Point3::origin(), &frame, table);
+    let middle_across = if across((camera.x, camera.y)) >= 0.0 {
+        nearest_rank(&across_values, 1.0 - TOOL_EDGE_QUANTILE) - top / 2.0
+    } else {
+        nearest_rank(&across_values, TOOL_EDGE_QUANTILE) + top / 2.0
+    };
+    let middle_along = (start + end) / 2.0;
+    let centre = (mx + middle_along * cos - middle_across * sin, my + middle_along * sin + middle_across * cos);
+    let m = frame.matrix();
+    let shaft = m.column(0) * cos + m.column(2) * sin;
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[shaft, *g, shaft.cross(g)]));
+    let center = from_table_coords(&Vector3::new(centre.0, centre.1, top / 2.0), &frame, table);
+    Some(OrientedBox3 { center, size: Vector3::new(end - start, top, top), rotation })
 }
 
 /// A box's points at least this fraction of its height above the table are
@@ -762,9 +834,9 @@ mod tests {
         assert!((done.center - centre).norm() < 1e-3, "{:?}", done.center);
         assert!((done.size.y - 0.08).abs() < 1e-3 && (done.size.x - 0.08).abs() < 1e-3, "{:?}", done.size);
         assert!((done.size.x - done.size.z).abs() < 1e-3, "round: {:?}", done.size);
-        // Without a table, or for tools, nothing changes.
+        // Without a table, or for a cylinder lying down, nothing changes.
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), None), seen);
-        assert_eq!(refine_box_with_points(&seen, ShapeFamily::Tool, &points, &Vector3::y(), Some(&table())), seen);
+        assert_eq!(refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table())), seen);
     }
 
     /// The points a camera at the origin sees of an ellipsoid lying on the
@@ -1133,6 +1205,44 @@ mod tests {
         assert_eq!(refine_box_with_points(&level, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table())), level);
         let standing = OrientedBox3 { size: Vector3::new(0.05, 0.18, 0.05), rotation: Rotation3::identity(), ..seen };
         assert_eq!(refine_box_with_points(&standing, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table())), standing);
+    }
+
+    #[test]
+    fn a_pens_box_turned_off_its_yaw_and_too_wide_gets_its_footprint_back() {
+        // A pen of 5 mm radius and 14 cm lying on the table (camera y = 0.5) at yaw 30 degrees,
+        // seen from the camera at the origin: the half of its surface facing the camera.
+        let (radius, length) = (0.005, 0.14);
+        let yaw = 30f64.to_radians();
+        let along = Vector3::new(yaw.cos(), 0.0, yaw.sin());
+        let across = along.cross(&Vector3::y());
+        let axis_centre = Point3::new(0.03, 0.5 - radius, 0.55);
+        let mut points = Vec::new();
+        for i in 0..140 {
+            let t = -length / 2.0 + length * i as f64 / 139.0;
+            for j in 0..36 {
+                let a = std::f64::consts::TAU * j as f64 / 36.0;
+                let normal = -Vector3::y() * a.cos() + across * a.sin();
+                let p = axis_centre + along * t + normal * radius;
+                if normal.dot(&(Point3::origin() - p)) > 0.0 {
+                    points.push(p);
+                }
+            }
+        }
+        // RCV's box: 12 degrees off the pen's yaw and 2.5 times as wide as the pen.
+        let off = yaw + 12f64.to_radians();
+        let turned_along = Vector3::new(off.cos(), 0.0, off.sin());
+        let turned = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[turned_along, Vector3::y(), turned_along.cross(&Vector3::y())]));
+        let seen = OrientedBox3 { center: axis_centre, size: Vector3::new(0.13, 0.011, 0.025), rotation: turned };
+        let done = refine_box_with_points(&seen, ShapeFamily::Tool, &points, &Vector3::y(), Some(&table()));
+        let m = done.rotation.matrix();
+        let long = done.size.imax();
+        assert!(m.column(long).dot(&along).abs() > 1f64.to_radians().cos(), "the pen's yaw: {:?}", m.column(long));
+        let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("an axis");
+        let level = 3 - long - vertical;
+        assert!((done.size[level] - 2.0 * radius).abs() < 1e-3, "as wide as the pen: {:?}", done.size);
+        assert!((done.size[vertical] - 2.0 * radius).abs() < 1e-3, "as high as the pen: {:?}", done.size);
+        assert!((done.size[long] / length - 1.0).abs() < 0.03, "as long as the pen: {:?}", done.size);
+        assert!((done.center - axis_centre).norm() < 1e-3, "about its axis: {:?}", done.center);
     }
 
     #[test]

@@ -76,7 +76,7 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
-/// spheres', containers', flat rings', upright cylinders' and turned lying fruits' boxes refined
+/// spheres', containers', flat rings', upright cylinders', lying tools' and turned lying fruits' boxes refined
 /// from their points and the table ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
 /// (where more does, their longer level side taken as at least
@@ -121,6 +121,30 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
         .collect()
 }
 
+/// Before a grasp the fingers open this much wider than the grasp's width
+/// (at most the stroke), metres **(decision)**; the planner checks the
+/// fingers at that opening ([`grasp_opening`]). Opened fully, the fingers
+/// of a pinch across a 4.5 cm remote control stand 2 cm off each side, where
+/// a neighbour often is, and a pinch leaning about a pen's shaft lowers the
+/// far finger by the opening times the lean, which the fit to the table takes
+/// off the depth. Refined boxes are within a few millimetres across the
+/// pinch, so 1.5 cm on each side still clears them.
+pub const FINGER_OPENING_MARGIN_M: f64 = 0.03;
+
+/// The opening the fingers take before `grasp`: its width plus
+/// [`FINGER_OPENING_MARGIN_M`], at most the stroke.
+pub fn grasp_opening(grasp: &Grasp) -> f64 {
+    planner_config().collision.opening_for(grasp.width)
+}
+
+/// GoalGrasp's settings for the trials and the task worker: the 20 best
+/// grasps, the fingers checked at [`grasp_opening`].
+fn planner_config() -> GoalGraspConfig {
+    let mut config = GoalGraspConfig { max_grasps: Some(20), ..GoalGraspConfig::default() };
+    config.collision.opening_margin_m = FINGER_OPENING_MARGIN_M;
+    config
+}
+
 /// Plans grasps for the best-scored object of `target` with `method`.
 pub fn plan(
     method: GraspMethod,
@@ -129,10 +153,7 @@ pub fn plan(
     context: &SceneContext,
     kinematics: &XArm7Kinematics,
 ) -> anyhow::Result<ObjectGrasps> {
-    // The fingers open fully before every grasp: RCV's boxes see only the
-    // camera's side of an object, so a width from the box alone can be short.
-    let mut config = GoalGraspConfig { max_grasps: Some(20), ..GoalGraspConfig::default() };
-    config.collision.opening_margin_m = XARM_GRIPPER.stroke_m;
+    let config = planner_config();
     let reach = reachable(kinematics);
     match method {
         GraspMethod::Goalgrasp => {
@@ -437,7 +458,7 @@ fn diagnose(
         let pose = base_from_camera * g.tool_pose(&XARM_GRIPPER);
         let contacts = world
             .as_ref()
-            .and_then(|w| rule.evaluate_in(w, target.id, &pose, XARM_GRIPPER.stroke_m).ok())
+            .and_then(|w| rule.evaluate_in(w, target.id, &pose, grasp_opening(g)).ok())
             .and_then(|out| out.contacts)
             .map(|c| {
                 c.iter()
@@ -461,7 +482,7 @@ fn diagnose(
         .iter()
         .map(|g| {
             let pose = base_from_camera * g.tool_pose(&XARM_GRIPPER);
-            match world.as_ref().map(|w| rule.evaluate_in(w, target.id, &pose, XARM_GRIPPER.stroke_m)) {
+            match world.as_ref().map(|w| rule.evaluate_in(w, target.id, &pose, grasp_opening(g))) {
                 Some(Ok(o)) if o.holds => "holds".to_string(),
                 Some(Ok(o)) => o.failure.map_or_else(|| "?".into(), |f| f.to_string()),
                 Some(Err(e)) => format!("rule error: {e}"),
@@ -678,7 +699,7 @@ fn attempt_grasp(
             continue;
         }
         cell.settle();
-        gripper.close_to(XARM_GRIPPER.stroke_m)?;
+        gripper.close_to(grasp_opening(g))?;
         cell.settle();
         if arm.move_to(&grasp_in_base, &limits).is_err() {
             continue;
@@ -704,7 +725,7 @@ fn attempt_grasp(
             _ => cell.last_grasp().and_then(|(_, o)| o.failure.map(|f| f.to_string())).unwrap_or_else(|| "nothing held".into()),
         };
         // Let go and back off before the next attempt.
-        gripper.open()?;
+        gripper.close_to(grasp_opening(g))?;
         cell.settle();
         let retreat = arm.move_to(&pre_in_base, &limits).is_ok();
         cell.settle();
@@ -897,6 +918,30 @@ mod tests {
         let mut edges: Vec<f64> = (0..3).filter(|i| m.column(*i).z.abs() < 0.5).map(|i| b.size[i]).collect();
         edges.sort_by(|a, b| b.total_cmp(a));
         (edges[0], edges[1])
+    }
+
+    #[test]
+    fn the_fingers_open_a_margin_wider_than_the_grasp_and_never_past_the_stroke() {
+        let grasp = |width: f64| {
+            Grasp::from_axes(&Vector3::z(), &Vector3::y(), Point3::origin(), width, 0.01).expect("a grasp")
+        };
+        assert!((grasp_opening(&grasp(0.01)) - (0.01 + FINGER_OPENING_MARGIN_M)).abs() < 1e-12);
+        assert_eq!(grasp_opening(&grasp(0.07)), XARM_GRIPPER.stroke_m);
+    }
+
+    #[test]
+    fn a_lying_pen_is_planned_on_a_box_along_its_shaft_as_thick_as_it() {
+        for seed in [11, 12, 13, 14] {
+            let request = SceneRequest { classes: vec![ObjectClass::Pen], ..SceneRequest::new(seed, 1) };
+            let ((planned, truth), _) = planned_target_box(&request);
+            let shaft = |b: &OrientedBox3| b.rotation.matrix().column(b.size.imax()).into_owned();
+            let turn = shaft(&planned).dot(&shaft(&truth)).abs().min(1.0).acos().to_degrees();
+            // RCV's boxes of the pens of seeds 11-13 (the simulator's labels) are 1.7-3.4 degrees off; the
+            // camera model's were up to 15 on the grasp trials.
+            assert!(turn < 1.5, "seed {seed}: the box is {turn:.1} degrees off the pen's shaft");
+            let (across, true_across) = (footprint(&planned).1, footprint(&truth).1);
+            assert!((across - true_across).abs() < 3.5e-3, "seed {seed}: {across} wide for a pen {true_across} wide");
+        }
     }
 
     #[test]

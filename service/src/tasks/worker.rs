@@ -25,7 +25,7 @@ use robot_io::sim::kinematics::XArm7Kinematics;
 use super::control::{Interrupt, TaskControl};
 use super::direct_delivery::{DirectOutcome, deliver_to_hand};
 use super::events::EventHub;
-use crate::cli::grasp::{GraspMethod, LIFT_M, PRE_GRASP_M, draw_grasp, plan, scene_context, scene_objects};
+use crate::cli::grasp::{GraspMethod, LIFT_M, PRE_GRASP_M, draw_grasp, grasp_opening, plan, scene_context, scene_objects};
 use crate::domain::{HandoverMode, PathChoice};
 use crate::robot::{MotionError, Perceived, RobotStation, RobotStatus, RobotView};
 use crate::store::Store;
@@ -395,7 +395,7 @@ impl Worker {
                     return Ok(Err(e));
                 }
             }
-            self.gripper_open()?;
+            self.gripper_open_to(grasp_opening(grasp))?;
             if let Err(e) = self.move_to(&grasp_in_base, &slow, "reaching for the item") {
                 return Ok(Err(e));
             }
@@ -442,6 +442,14 @@ impl Worker {
 
     fn gripper_open(&mut self) -> anyhow::Result<()> {
         self.station.gripper.open().context("opening the gripper")?;
+        self.wait_gripper();
+        self.read_gripper();
+        Ok(())
+    }
+
+    /// Opens (or closes) the fingers to `width_m` apart, as the planner checked them for a grasp.
+    fn gripper_open_to(&mut self, width_m: f64) -> anyhow::Result<()> {
+        self.station.gripper.close_to(width_m).context("opening the gripper")?;
         self.wait_gripper();
         self.read_gripper();
         Ok(())
