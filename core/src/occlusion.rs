@@ -12,20 +12,28 @@
 //! The image's edge cuts an object short as an occluder does, and counts as one.
 //!
 //! The depth camera drops readings on the far side of depth edges, which is
-//! the occluded object's side, so the neighbour is looked for up to
-//! [`MAX_MISSING_STEP`] pixels out past missing readings.
+//! the occluded object's side, and RCV's segmented points can stop a few
+//! pixels short of the occluder (a half-hidden remote control's did), so the
+//! neighbour is looked for up to [`MAX_MISSING_STEP`] pixels out, past
+//! missing readings and past readings within [`OCCLUDER_NEARER_M`] of the
+//! object's own (its surface left out of its pixels), to the first step in
+//! depth.
 
 use crate::frame::DepthImage;
 
 /// A neighbour this much nearer than the object's pixel is an occluder, metres.
 pub const OCCLUDER_NEARER_M: f64 = 0.015;
-/// How many pixels past the outline a neighbour is looked for across missing readings.
-pub const MAX_MISSING_STEP: u32 = 3;
+/// How many pixels past the outline a neighbour is looked for, across missing
+/// readings and the object's own surface: on the simulated camera's view of
+/// the table, a step of one pixel down the image comes about 1.2 mm nearer,
+/// so the table in front of an object's foot stays within
+/// [`OCCLUDER_NEARER_M`] of it for these 6 pixels (about 7 mm).
+pub const MAX_MISSING_STEP: u32 = 6;
 
 /// The share of `pixels`' outline (4-neighbour steps out of the set that
-/// reach a reading or leave the image) where the reading outside is at
-/// least [`OCCLUDER_NEARER_M`] nearer than the pixel inside, or the step
-/// leaves the image; `None` when no step counts.
+/// reach a reading or leave the image) where the first reading outside that
+/// differs from the pixel inside by more than [`OCCLUDER_NEARER_M`] is nearer,
+/// or the step leaves the image; `None` when no step counts.
 pub fn occluded_outline_fraction(depth: &DepthImage, pixels: &[(u32, u32)]) -> Option<f64> {
     let (width, height) = (depth.width(), depth.height());
     let index = |u: u32, v: u32| v as usize * width as usize + u as usize;
@@ -51,16 +59,19 @@ pub fn occluded_outline_fraction(depth: &DepthImage, pixels: &[(u32, u32)]) -> O
             if inside[index(first.0 as u32, first.1 as u32)] {
                 continue;
             }
-            let outside = (1..=i64::from(MAX_MISSING_STEP))
+            let mut readings = (1..=i64::from(MAX_MISSING_STEP))
                 .map(|k| (i64::from(u) + du * k, i64::from(v) + dv * k))
                 .take_while(|&p| in_image(p))
                 .map(|(x, y)| (x as u32, y as u32))
                 .take_while(|&(x, y)| !inside[index(x, y)])
                 .map(|(x, y)| f64::from(depth.get(x, y)))
-                .find(|d| *d > 0.0 && d.is_finite());
-            if let Some(neighbour) = outside {
+                .filter(|d| *d > 0.0 && d.is_finite())
+                .peekable();
+            if readings.peek().is_some() {
                 outline += 1;
-                occluded += usize::from(neighbour < own - OCCLUDER_NEARER_M);
+                // Past the object's own surface left out of its pixels, to the first step in depth.
+                let step = readings.find(|d| (d - own).abs() > OCCLUDER_NEARER_M);
+                occluded += usize::from(step.is_some_and(|d| d < own));
             }
         }
     }
@@ -112,6 +123,25 @@ mod tests {
         pixels.retain(|&(u, _)| u < 16);
         let fraction = occluded_outline_fraction(&depth, &pixels).expect("an outline");
         assert!((fraction - 10.0 / 32.0).abs() < 1e-12, "{fraction}");
+    }
+
+    #[test]
+    fn an_occluder_past_the_objects_own_unsegmented_surface_is_still_seen() {
+        let (mut depth, mut pixels) = scene();
+        for v in 5..25 {
+            for u in 17..25 {
+                depth.set(u, v, 0.8);
+            }
+        }
+        // The segmentation stops 3 pixels short of the occluder: columns 14..17 are the
+        // object's surface (0.9 m) but not among its pixels.
+        pixels.retain(|&(u, _)| u < 14);
+        // Outline steps: 10 left, 10 right (occluded, past the object's own surface), 4 top, 4 bottom.
+        let fraction = occluded_outline_fraction(&depth, &pixels).expect("an outline");
+        assert!((fraction - 10.0 / 28.0).abs() < 1e-12, "{fraction}");
+        // More than MAX_MISSING_STEP pixels of its own surface away, the occluder is not looked for.
+        pixels.retain(|&(u, _)| u < 17 - MAX_MISSING_STEP);
+        assert_eq!(occluded_outline_fraction(&depth, &pixels), Some(0.0));
     }
 
     #[test]
