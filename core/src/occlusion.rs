@@ -14,7 +14,7 @@
 //! The depth camera drops readings on the far side of depth edges, which is
 //! the occluded object's side, and RCV's segmented points can stop a few
 //! pixels short of the occluder (a half-hidden remote control's did), so the
-//! neighbour is looked for up to [`MAX_MISSING_STEP`] pixels out, past
+//! neighbour is looked for up to [`MAX_LOOK_OUT_PIXELS`] pixels out, past
 //! missing readings and past readings within [`OCCLUDER_NEARER_M`] of the
 //! object's own (its surface left out of its pixels), to the first step in
 //! depth.
@@ -28,7 +28,7 @@ pub const OCCLUDER_NEARER_M: f64 = 0.015;
 /// the table, a step of one pixel down the image comes about 1.2 mm nearer,
 /// so the table in front of an object's foot stays within
 /// [`OCCLUDER_NEARER_M`] of it for these 6 pixels (about 7 mm).
-pub const MAX_MISSING_STEP: u32 = 6;
+pub const MAX_LOOK_OUT_PIXELS: u32 = 6;
 
 /// The share of `pixels`' outline (4-neighbour steps out of the set that
 /// reach a reading or leave the image) where the first reading outside that
@@ -59,7 +59,7 @@ pub fn occluded_outline_fraction(depth: &DepthImage, pixels: &[(u32, u32)]) -> O
             if inside[index(first.0 as u32, first.1 as u32)] {
                 continue;
             }
-            let mut readings = (1..=i64::from(MAX_MISSING_STEP))
+            let mut readings = (1..=i64::from(MAX_LOOK_OUT_PIXELS))
                 .map(|k| (i64::from(u) + du * k, i64::from(v) + dv * k))
                 .take_while(|&p| in_image(p))
                 .map(|(x, y)| (x as u32, y as u32))
@@ -139,8 +139,8 @@ mod tests {
         // Outline steps: 10 left, 10 right (occluded, past the object's own surface), 4 top, 4 bottom.
         let fraction = occluded_outline_fraction(&depth, &pixels).expect("an outline");
         assert!((fraction - 10.0 / 28.0).abs() < 1e-12, "{fraction}");
-        // More than MAX_MISSING_STEP pixels of its own surface away, the occluder is not looked for.
-        pixels.retain(|&(u, _)| u < 17 - MAX_MISSING_STEP);
+        // More than MAX_LOOK_OUT_PIXELS pixels of its own surface away, the occluder is not looked for.
+        pixels.retain(|&(u, _)| u < 17 - MAX_LOOK_OUT_PIXELS);
         assert_eq!(occluded_outline_fraction(&depth, &pixels), Some(0.0));
     }
 

@@ -1208,7 +1208,7 @@ mod tests {
     }
 
     #[test]
-    fn a_pens_box_turned_off_its_yaw_and_too_wide_gets_its_footprint_back() {
+    fn a_pens_box_turned_off_its_yaw_and_too_wide_is_rebuilt_along_its_shaft() {
         // A pen of 5 mm radius and 14 cm lying on the table (camera y = 0.5) at yaw 30 degrees,
         // seen from the camera at the origin: the half of its surface facing the camera.
         let (radius, length) = (0.005, 0.14);
