@@ -96,6 +96,15 @@ mod tests {
         (depth, pixels)
     }
 
+    /// An occluder at 0.8 m over columns 17..25 and rows 5..25 of [`scene`].
+    fn cover_right_side(depth: &mut DepthImage) {
+        for v in 5..25 {
+            for u in 17..25 {
+                depth.set(u, v, 0.8);
+            }
+        }
+    }
+
     #[test]
     fn an_object_in_the_open_has_no_occluded_outline() {
         let (depth, pixels) = scene();
@@ -105,13 +114,8 @@ mod tests {
     #[test]
     fn a_nearer_object_over_one_side_occludes_a_quarter_of_the_outline() {
         let (mut depth, mut pixels) = scene();
-        // An occluder at 0.8 m covers columns 17..25: the object keeps
-        // columns 10..17 and its right side now borders the occluder.
-        for v in 5..25 {
-            for u in 17..25 {
-                depth.set(u, v, 0.8);
-            }
-        }
+        // The object keeps columns 10..17 and its right side now borders the occluder.
+        cover_right_side(&mut depth);
         pixels.retain(|&(u, _)| u < 17);
         // Outline steps: 10 left, 10 right (occluded), 7 top, 7 bottom.
         let fraction = occluded_outline_fraction(&depth, &pixels).expect("an outline");
@@ -128,11 +132,7 @@ mod tests {
     #[test]
     fn an_occluder_past_the_objects_own_unsegmented_surface_is_still_seen() {
         let (mut depth, mut pixels) = scene();
-        for v in 5..25 {
-            for u in 17..25 {
-                depth.set(u, v, 0.8);
-            }
-        }
+        cover_right_side(&mut depth);
         // The segmentation stops 3 pixels short of the occluder: columns 14..17 are the
         // object's surface (0.9 m) but not among its pixels.
         pixels.retain(|&(u, _)| u < 14);
