@@ -74,6 +74,7 @@ use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 use crate::oriented_box::OrientedBox3;
 use crate::shape_family::ShapeFamily;
 
+use super::family_curved::chord_angle;
 use super::footprint_rectangle::trimmed_min_area_rectangle;
 use super::gripper_collision::TablePlane;
 use super::value_range;
@@ -359,40 +360,34 @@ fn fit_lying_tool(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>,
     }
     let frame = upright_frame(bbox, g);
     let (local, top) = on_the_table(points, &frame, table)?;
-    let plan: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= TOOL_TABLE_BAND_M).map(|q| (q.x, q.y)).collect();
+    // The table's (x, y) as the object frame's (x, z), which `chord_angle` turns about y.
+    let plan: Vec<Point3<f64>> = local.iter().filter(|q| q.z >= TOOL_TABLE_BAND_M).map(|q| Point3::new(q.x, 0.0, q.y)).collect();
     if plan.len() < MIN_FIT_POINTS {
         return None;
     }
-    let n = plan.len() as f64;
-    let (mx, my) = plan.iter().fold((0.0, 0.0), |(a, b), (x, y)| (a + x / n, b + y / n));
-    let (sxx, sxy, syy) = plan.iter().fold((0.0, 0.0, 0.0), |(a, b, c), (x, y)| {
-        let (dx, dy) = (x - mx, y - my);
-        (a + dx * dx, b + dx * dy, c + dy * dy)
-    });
-    let (sin, cos) = (0.5 * (2.0 * sxy).atan2(sxx - syy)).sin_cos();
-    let along = |(x, y): (f64, f64)| (x - mx) * cos + (y - my) * sin;
-    let across = |(x, y): (f64, f64)| -(x - mx) * sin + (y - my) * cos;
-    let mut along_values: Vec<f64> = plan.iter().map(|p| along(*p)).collect();
+    let (sin, cos) = chord_angle(&plan).sin_cos();
+    let along = |x: f64, y: f64| x * cos + y * sin;
+    let across = |x: f64, y: f64| -x * sin + y * cos;
+    let mut along_values: Vec<f64> = plan.iter().map(|p| along(p.x, p.z)).collect();
     along_values.sort_by(f64::total_cmp);
     let (start, end) = (nearest_rank(&along_values, TOOL_EDGE_QUANTILE), nearest_rank(&along_values, 1.0 - TOOL_EDGE_QUANTILE));
     if !plausible((end - start) / 2.0, bbox.size[longest] / 2.0, PLAUSIBLE_RATIO) {
         return None;
     }
     // The near flank's widest points lie at mid-height; flying pixels at its silhouette lie lower.
-    let mut across_values: Vec<f64> =
-        local.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| across((q.x, q.y))).collect();
+    let across_values: Vec<f64> = local.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| across(q.x, q.y)).collect();
     if across_values.is_empty() {
         return None;
     }
-    across_values.sort_by(f64::total_cmp);
     let camera = table_coords(&Point3::origin(), &frame, table);
-    let middle_across = if across((camera.x, camera.y)) >= 0.0 {
-        nearest_rank(&across_values, 1.0 - TOOL_EDGE_QUANTILE) - top / 2.0
+    let mean_across = plan.iter().map(|p| across(p.x, p.z)).sum::<f64>() / plan.len() as f64;
+    let middle_across = if across(camera.x, camera.y) >= mean_across {
+        percentile(across_values, 1.0 - TOOL_EDGE_QUANTILE) - top / 2.0
     } else {
-        nearest_rank(&across_values, TOOL_EDGE_QUANTILE) + top / 2.0
+        percentile(across_values, TOOL_EDGE_QUANTILE) + top / 2.0
     };
     let middle_along = (start + end) / 2.0;
-    let centre = (mx + middle_along * cos - middle_across * sin, my + middle_along * sin + middle_across * cos);
+    let centre = (middle_along * cos - middle_across * sin, middle_along * sin + middle_across * cos);
     let m = frame.matrix();
     let shaft = m.column(0) * cos + m.column(2) * sin;
     let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[shaft, *g, shaft.cross(g)]));

@@ -447,19 +447,22 @@ impl Worker {
         Ok(())
     }
 
+    /// Moves the fingers to `width_m` apart (stopping early on an object),
+    /// waits for them, and returns the reading.
+    fn gripper_to(&mut self, width_m: f64, what: &'static str) -> anyhow::Result<(f64, bool)> {
+        self.station.gripper.close_to(width_m).context(what)?;
+        self.wait_gripper();
+        Ok(self.read_gripper())
+    }
+
     /// Opens (or closes) the fingers to `width_m` apart, as the planner checked them for a grasp.
     fn gripper_open_to(&mut self, width_m: f64) -> anyhow::Result<()> {
-        self.station.gripper.close_to(width_m).context("opening the gripper")?;
-        self.wait_gripper();
-        self.read_gripper();
-        Ok(())
+        self.gripper_to(width_m, "opening the gripper").map(|_| ())
     }
 
     /// Closes and returns whether the fingers stopped on something.
     fn gripper_close(&mut self) -> anyhow::Result<bool> {
-        self.station.gripper.close_to(0.0).context("closing the gripper")?;
-        self.wait_gripper();
-        Ok(self.read_gripper().1)
+        Ok(self.gripper_to(0.0, "closing the gripper")?.1)
     }
 
     /// Waits until the fingers stop moving (three equal readings), at most 3 s.
