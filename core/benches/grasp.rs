@@ -124,6 +124,14 @@ fn bench(c: &mut Criterion) {
         b.iter(|| scene_grasps(black_box(&objects), &ctx, &config, &AnyPoseReachable).len())
     });
 
+    // The camera's points of every object as the seen surface (21,600 points,
+    // the target's own among them), as the service passes a frame's.
+    let seen: Vec<Point3<f64>> = objects.iter().flat_map(|o| box_cloud(&o.bbox, 30).0).collect();
+    let seeing = SceneContext { seen_surface: seen.into(), ..ctx.clone() };
+    group.bench_function("object_box_504_with_seen_surface_21600_points", |b| {
+        b.iter(|| object_grasps(black_box(&objects), 0, &seeing, &config, &AnyPoseReachable).map(|g| g.grasps.len()))
+    });
+
     let (points, normals) = box_cloud(&objects[0].bbox, 10);
     let mut with_points = objects.clone();
     with_points[0].points = points;

@@ -26,9 +26,23 @@
 //! Containers, rings and curved objects are not convex: their fingers go
 //! inside the box by design, so the target is not an obstacle for them.
 //!
+//! Boxes stand in for what the detector found. The camera's own points stand
+//! for everything it saw **(decision, beyond the thesis)**: a world built
+//! [`CollisionWorld::with_seen_surface`] also rejects a part whose swept box
+//! holds at least [`MIN_SEEN_POINTS_IN_PART`] of the points seen around the
+//! target, less the target's own. Neighbour boxes come from one view and can
+//! be narrower than the object (a bottle half hidden behind another), and an
+//! object the detector missed has no box at all; on the simulated trials the
+//! fingers hit a neighbour on the way down in 11 of 1,395 held-out grasps
+//! that the boxes had cleared. The points are tested one by one, so
+//! [`CollisionWorld::check_seen_surface`] is meant for the few grasps that
+//! pass everything else.
+//!
 //! Queries run in single precision (parry3d's `f32` build), relative to the
 //! scene frame; at tabletop distances that is well under a micrometre.
 //! Bounding spheres skip obstacles far from a part before the exact test.
+
+use std::collections::HashMap;
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use parry3d::shape::{Ball, Cuboid, Cylinder, Shape};
@@ -139,6 +153,10 @@ pub enum Obstacle {
     Object(usize),
     /// The object being grasped (its family's primitive).
     Target,
+    /// Points the camera saw that are not the target's
+    /// ([`CollisionWorld::with_seen_surface`]): a neighbour's surface outside
+    /// its box, or one no detection found.
+    SeenSurface,
 }
 
 /// A collision found by [`CollisionWorld::check`].
@@ -234,7 +252,30 @@ pub struct CollisionWorld {
     config: CollisionConfig,
     table: Option<TablePlane>,
     obstacles: Vec<ObstacleShape>,
+    /// Seen points that are not the target's, scene frame, in cells of [`SEEN_CELL_M`].
+    seen_surface: PointCells,
 }
+
+/// A gripper part whose swept box holds at least this many seen points hits
+/// the seen surface **(decision)**: one stray reading is not an obstacle.
+pub const MIN_SEEN_POINTS_IN_PART: usize = 3;
+/// Seen points within this much of the target's box (grown on every side)
+/// are taken as the target's own, metres **(decision)**: the segmentation's
+/// mask stops short of the object's outline, and the fingers, opened
+/// [`CollisionConfig::opening_margin_m`] wider than the grasp, stay further out.
+pub const SEEN_TARGET_MARGIN_M: f64 = 0.01;
+/// Seen points within this distance of one of the target's own segmented
+/// points are the target's too, metres: the target's parts outside its box
+/// (a pen's tip past a box cut short) are not obstacles to its own grasps.
+pub const SEEN_TARGET_POINT_RADIUS_M: f64 = 0.004;
+/// The gripper never reaches further than this from the target's box centre
+/// (its half diagonal added), metres: the approach distance plus the
+/// gripper's length from fingertip to flange and some. Seen points further
+/// away are not kept.
+pub const SEEN_SURFACE_REACH_M: f64 = 0.35;
+/// The seen points are kept in cubic cells this wide, metres: a part's test
+/// reads only the cells its swept box's bounds overlap.
+pub const SEEN_CELL_M: f64 = 0.02;
 
 impl CollisionWorld {
     /// The world for grasping one object: the table (if known), the other
@@ -278,7 +319,53 @@ impl CollisionWorld {
         for (index, other) in others {
             obstacles.push(cuboid_obstacle(Obstacle::Object(index), &other.pose(), &(other.size / 2.0)));
         }
-        CollisionWorld { config, table, obstacles }
+        CollisionWorld { config, table, obstacles, seen_surface: PointCells::new(&[], SEEN_CELL_M) }
+    }
+
+    /// The same world with the points the camera saw (scene frame) as
+    /// obstacles too, but for the target's own: those within
+    /// [`SEEN_TARGET_MARGIN_M`] of the target's box `target_box` or within
+    /// [`SEEN_TARGET_POINT_RADIUS_M`] of one of its segmented `target_points`.
+    /// Points beyond the gripper's reach from the target
+    /// ([`SEEN_SURFACE_REACH_M`]) are dropped. Checked by
+    /// [`CollisionWorld::check_seen_surface`].
+    pub fn with_seen_surface(
+        mut self,
+        seen: &[Point3<f64>],
+        target_box: &OrientedBox3,
+        target_points: &[Point3<f64>],
+    ) -> CollisionWorld {
+        let grown = OrientedBox3 { size: target_box.size.add_scalar(2.0 * SEEN_TARGET_MARGIN_M), ..*target_box };
+        let reach = target_box.size.norm() / 2.0 + SEEN_SURFACE_REACH_M;
+        let own = PointCells::new(target_points, SEEN_TARGET_POINT_RADIUS_M);
+        let kept: Vec<Point3<f64>> = seen
+            .iter()
+            .filter(|p| (*p - target_box.center).norm() <= reach && !grown.contains(p) && !own.near(p))
+            .copied()
+            .collect();
+        self.seen_surface = PointCells::new(&kept, SEEN_CELL_M);
+        self
+    }
+
+    /// How many seen points the world holds (after the target's own and the
+    /// far ones were left out).
+    pub fn seen_surface_len(&self) -> usize {
+        self.seen_surface.len()
+    }
+
+    /// Checks a grasp against the seen surface: each part's swept box from
+    /// the pre-grasp to the grasp pose (as [`CollisionWorld::check`]) must
+    /// hold fewer than [`MIN_SEEN_POINTS_IN_PART`] of the seen points.
+    pub fn check_seen_surface(&self, grasp: &Grasp) -> Result<(), Collision> {
+        if self.seen_surface.is_empty() {
+            return Ok(());
+        }
+        for (part, scene_from_part, half) in self.swept_parts(grasp) {
+            if self.seen_surface.count_in_box(&scene_from_part, &half, MIN_SEEN_POINTS_IN_PART) >= MIN_SEEN_POINTS_IN_PART {
+                return Err(Collision { part, obstacle: Obstacle::SeenSurface });
+            }
+        }
+        Ok(())
     }
 
     /// The settings the world checks with.
@@ -290,21 +377,28 @@ impl CollisionWorld {
     /// to the grasp pose against the table, the target and the other objects,
     /// in that order; the first collision found is returned.
     pub fn check(&self, grasp: &Grasp) -> Result<(), Collision> {
-        let gripper = &self.config.gripper;
-        let scene_from_tool = grasp.tool_pose(gripper);
-        let [neg, pos] = gripper.finger_boxes_in_tool(self.config.opening_for(grasp.width));
-        let parts = [
-            (GripperPart::NegativeFinger, neg),
-            (GripperPart::PositiveFinger, pos),
-            (GripperPart::Palm, gripper.palm_box_in_tool()),
-        ];
-        for (part, (tool_from_part, half)) in parts {
-            let (scene_from_part, half) = self.swept(&scene_from_tool, &tool_from_part, &half);
+        for (part, scene_from_part, half) in self.swept_parts(grasp) {
             if let Some(obstacle) = self.first_hit(&scene_from_part, &half, part == GripperPart::Palm) {
                 return Err(Collision { part, obstacle });
             }
         }
         Ok(())
+    }
+
+    /// Each part with the box it sweeps for `grasp` (scene frame, half extents).
+    fn swept_parts(&self, grasp: &Grasp) -> [(GripperPart, Isometry3<f64>, Vector3<f64>); 3] {
+        let gripper = &self.config.gripper;
+        let scene_from_tool = grasp.tool_pose(gripper);
+        let [neg, pos] = gripper.finger_boxes_in_tool(self.config.opening_for(grasp.width));
+        [
+            (GripperPart::NegativeFinger, neg),
+            (GripperPart::PositiveFinger, pos),
+            (GripperPart::Palm, gripper.palm_box_in_tool()),
+        ]
+        .map(|(part, (tool_from_part, half))| {
+            let (scene_from_part, half) = self.swept(&scene_from_tool, &tool_from_part, &half);
+            (part, scene_from_part, half)
+        })
     }
 
     /// The box a part sweeps along tool z over the approach, shrunk by the tolerance.
@@ -339,6 +433,93 @@ impl CollisionWorld {
                     .unwrap_or(true)
             })
             .map(|o| o.obstacle)
+    }
+}
+
+/// Points hashed into cubic cells `cell` wide: for "is any of them within
+/// `cell` of this point" and "how many lie in this box".
+#[derive(Debug, Clone)]
+struct PointCells {
+    cell: f64,
+    cells: HashMap<(i64, i64, i64), Vec<Point3<f64>>>,
+    len: usize,
+    /// The points' bounding box grown by a cell: nothing outside is near.
+    lower: Point3<f64>,
+    upper: Point3<f64>,
+}
+
+impl PointCells {
+    fn new(points: &[Point3<f64>], cell: f64) -> PointCells {
+        let start = (Point3::from(Vector3::repeat(f64::INFINITY)), Point3::from(Vector3::repeat(f64::NEG_INFINITY)));
+        let (lower, upper) = points.iter().fold(start, |(lo, hi), p| (lo.inf(p), hi.sup(p)));
+        let grow = Vector3::repeat(cell);
+        let mut cells = PointCells { cell, cells: HashMap::new(), len: points.len(), lower: lower - grow, upper: upper + grow };
+        for p in points {
+            let key = cells.key(p);
+            cells.cells.entry(key).or_default().push(*p);
+        }
+        cells
+    }
+
+    fn len(&self) -> usize {
+        self.len
+    }
+
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    fn key(&self, p: &Point3<f64>) -> (i64, i64, i64) {
+        let k = |v: f64| (v / self.cell).floor() as i64;
+        (k(p.x), k(p.y), k(p.z))
+    }
+
+    /// Whether a point lies within one cell's width of `p`.
+    fn near(&self, p: &Point3<f64>) -> bool {
+        if (0..3).any(|i| p[i] < self.lower[i] || p[i] > self.upper[i]) {
+            return false;
+        }
+        let (x, y, z) = self.key(p);
+        let r2 = self.cell * self.cell;
+        (-1..=1).any(|dx| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dz| {
+                    let key = (x + dx, y + dy, z + dz);
+                    self.cells.get(&key).is_some_and(|ps| ps.iter().any(|q| (q - p).norm_squared() <= r2))
+                })
+            })
+        })
+    }
+
+    /// How many points lie inside the box with half extents `half` at
+    /// `pose`, counting up to `limit`.
+    fn count_in_box(&self, pose: &Isometry3<f64>, half: &Vector3<f64>, limit: usize) -> usize {
+        let m = pose.rotation.to_rotation_matrix();
+        let reach = Vector3::from_fn(|i, _| (0..3).map(|j| m[(i, j)].abs() * half[j]).sum::<f64>());
+        let center = Point3::from(pose.translation.vector);
+        let (lo, hi) = ((center - reach).sup(&self.lower), (center + reach).inf(&self.upper));
+        if (0..3).any(|i| lo[i] > hi[i]) {
+            return 0;
+        }
+        let inverse = pose.inverse();
+        let (a, b) = (self.key(&lo), self.key(&hi));
+        let mut count = 0;
+        for x in a.0..=b.0 {
+            for y in a.1..=b.1 {
+                for z in a.2..=b.2 {
+                    for p in self.cells.get(&(x, y, z)).map_or(&[][..], Vec::as_slice) {
+                        let q = inverse * p;
+                        if q.x.abs() < half.x && q.y.abs() < half.y && q.z.abs() < half.z {
+                            count += 1;
+                            if count >= limit {
+                                return count;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        count
     }
 }
 
@@ -442,6 +623,53 @@ mod tests {
         g.width = 0.02;
         let hit = world.check(&g).expect_err("fingers inside");
         assert_eq!(hit.obstacle, Obstacle::Target);
+    }
+
+    /// From above (camera +y), closing along x, over the cube's middle: the
+    /// fingers, opened to 7 cm, come down at x in [0.035, 0.045] and z in [0.79, 0.81].
+    fn top_grasp() -> Grasp {
+        Grasp::from_axes(&Vector3::y(), &Vector3::x(), Point3::new(0.0, 0.44, 0.8), 0.06, 0.03).expect("valid")
+    }
+
+    /// Points of a 4 cm tall neighbour's top (y = 0.46, over the fingertips at 0.47) from x = 0.041 on, every 4 mm, no box given.
+    fn neighbour_top() -> Vec<Point3<f64>> {
+        (0..10).flat_map(|i| (0..10).map(move |j| Point3::new(0.041 + 0.004 * f64::from(i), 0.46, 0.78 + 0.004 * f64::from(j)))).collect()
+    }
+
+    #[test]
+    fn seen_points_no_box_holds_block_the_fingers() {
+        let boxes_only = CollisionWorld::new(CollisionConfig::default(), Some(table()), [], target_shape());
+        assert_eq!(boxes_only.check(&top_grasp()), Ok(()));
+        assert_eq!(boxes_only.check_seen_surface(&top_grasp()), Ok(()), "no points: nothing to hit");
+        let seeing = boxes_only.clone().with_seen_surface(&neighbour_top(), &cube(0.0), &[]);
+        assert_eq!(seeing.seen_surface_len(), 100);
+        assert_eq!(seeing.check(&top_grasp()), Ok(()), "the boxes alone do not see it");
+        let hit = seeing.check_seen_surface(&top_grasp()).expect_err("the +x finger comes down through the neighbour");
+        assert_eq!(hit.obstacle, Obstacle::SeenSurface);
+        // Closing along z instead, the fingers come down in front of and behind the cube, clear of it.
+        let across = Grasp::from_axes(&Vector3::y(), &Vector3::z(), Point3::new(0.0, 0.44, 0.8), 0.06, 0.03).expect("valid");
+        assert_eq!(seeing.check_seen_surface(&across), Ok(()));
+    }
+
+    #[test]
+    fn stray_readings_and_the_targets_own_points_do_not_block() {
+        // The points in the +x finger's path (x = 0.041, z from 0.792 to 0.808).
+        let in_path: Vec<Point3<f64>> = neighbour_top().into_iter().filter(|p| p.x < 0.042 && (p.z - 0.8).abs() < 0.0095).collect();
+        assert_eq!(in_path.len(), 5);
+        let world = || CollisionWorld::new(CollisionConfig::default(), Some(table()), [], target_shape());
+        let few = world().with_seen_surface(&in_path[..MIN_SEEN_POINTS_IN_PART - 1], &cube(0.0), &[]);
+        assert_eq!(few.check_seen_surface(&top_grasp()), Ok(()), "fewer than {MIN_SEEN_POINTS_IN_PART} points");
+        let enough = world().with_seen_surface(&in_path[..MIN_SEEN_POINTS_IN_PART], &cube(0.0), &[]);
+        assert!(enough.check_seen_surface(&top_grasp()).is_err());
+        // The same points as the target's own segmented points: the target's, not an obstacle.
+        let own = world().with_seen_surface(&in_path, &cube(0.0), &in_path);
+        assert_eq!(own.seen_surface_len(), 0);
+        // Within SEEN_TARGET_MARGIN_M of the target's box (x up to 0.04): the target's too.
+        let hugging: Vec<Point3<f64>> = in_path.iter().map(|p| Point3::new(0.039, p.y, p.z)).collect();
+        assert_eq!(world().with_seen_surface(&hugging, &cube(0.0), &[]).seen_surface_len(), 0);
+        // Out of the gripper's reach: dropped.
+        let far: Vec<Point3<f64>> = in_path.iter().map(|p| p + Vector3::new(0.5, 0.0, 0.0)).collect();
+        assert_eq!(world().with_seen_surface(&far, &cube(0.0), &[]).seen_surface_len(), 0);
     }
 
     #[test]

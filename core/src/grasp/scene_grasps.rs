@@ -47,6 +47,7 @@
 //! the obstacles.
 
 use std::borrow::Cow;
+use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use thiserror::Error;
@@ -107,9 +108,9 @@ impl From<&Detection3d> for SceneObject {
     }
 }
 
-/// Where the scene is: gravity and the table in the scene frame, and the
-/// scene frame's place in the robot base frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Where the scene is: gravity and the table in the scene frame, the
+/// scene frame's place in the robot base frame, and what the camera saw.
+#[derive(Debug, Clone, PartialEq)]
 pub struct SceneContext {
     /// The "down" direction in the scene frame (any length but zero).
     pub gravity: Vector3<f64>,
@@ -123,12 +124,24 @@ pub struct SceneContext {
     /// for RCV's camera-frame detections); `None` when it is not known. The
     /// rim generators order their pinches by it ([`super::family_container`]).
     pub viewpoint: Option<Point3<f64>>,
+    /// The points the camera saw off the table, scene frame (any object's,
+    /// detected or not); empty when not known. The gripper may not sweep
+    /// through them, bar the target's own
+    /// ([`CollisionWorld::with_seen_surface`]). Mode 1's cache does not
+    /// compare them: a new frame of an unchanged scene keeps its grasps.
+    pub seen_surface: Arc<[Point3<f64>]>,
 }
 
 impl SceneContext {
     /// A level camera (gravity +y), table under the objects, base = camera.
     pub fn level_camera() -> SceneContext {
-        SceneContext { gravity: Vector3::y(), table: None, base_from_scene: Isometry3::identity(), viewpoint: Some(Point3::origin()) }
+        SceneContext {
+            gravity: Vector3::y(),
+            table: None,
+            base_from_scene: Isometry3::identity(),
+            viewpoint: Some(Point3::origin()),
+            seen_surface: Arc::new([]),
+        }
     }
 }
 
@@ -203,6 +216,11 @@ pub struct RejectionCounts {
     pub collision_with_target: usize,
     /// Of those, the ones whose gripper hit another object.
     pub collision_with_other_object: usize,
+    /// Of those, the ones whose gripper swept through seen points that are
+    /// not the target's ([`SceneContext::seen_surface`]). Only the grasps
+    /// that pass every other test are checked against them, best first, until
+    /// [`GoalGraspConfig::max_grasps`] are kept.
+    pub collision_with_seen_surface: usize,
     /// Dropped because the arm cannot reach the pre-grasp or the grasp.
     pub unreachable: usize,
     /// Kept.
@@ -230,6 +248,7 @@ impl RejectionCounts {
                     Obstacle::Table => self.collision_with_table += 1,
                     Obstacle::Target => self.collision_with_target += 1,
                     Obstacle::Object(_) => self.collision_with_other_object += 1,
+                    Obstacle::SeenSurface => self.collision_with_seen_surface += 1,
                 }
             }
             Rejection::Unreachable => self.unreachable += 1,
@@ -242,8 +261,8 @@ impl std::fmt::Display for RejectionCounts {
         write!(
             f,
             "{} generated: {} wider than the gripper, {} approaching from below, {} too low, \
-             {} too close to another object, {} colliding ({} with the table, {} with the target, {} with another object), \
-             {} unreachable, {} kept",
+             {} too close to another object, {} colliding ({} with the table, {} with the target, {} with another object, \
+             {} with seen points no box holds), {} unreachable, {} kept",
             self.generated,
             self.too_wide,
             self.approach_from_below,
@@ -253,6 +272,7 @@ impl std::fmt::Display for RejectionCounts {
             self.collision_with_table,
             self.collision_with_target,
             self.collision_with_other_object,
+            self.collision_with_seen_surface,
             self.unreachable,
             self.kept
         )?;
@@ -514,8 +534,13 @@ pub(crate) fn filter_and_score(
         .filter(|(i, o)| *i != index && finite_box(&o.bbox))
         .map(|(i, o)| (i, &o.bbox))
         .partition(|(_, b)| holds_the_points(b, &target_points));
-    let world =
-        config.check_collisions.then(|| CollisionWorld::new(config.collision, table, others.iter().copied(), target));
+    let world = config.check_collisions.then(|| {
+        CollisionWorld::new(config.collision, table, others.iter().copied(), target).with_seen_surface(
+            &context.seen_surface,
+            &object.bbox,
+            &object.points,
+        )
+    });
 
     let mut counts = RejectionCounts {
         generated: candidates.len(),
@@ -551,12 +576,12 @@ pub(crate) fn filter_and_score(
         }
     }
 
-    let mut grasps = reachable_best_first(feasible, context, config, reach, &mut counts);
+    let mut grasps = reachable_best_first(feasible, world.as_ref(), context, config, reach, &mut counts);
     // The fallback needs the real gripper geometry to stand in for Eq. 6.4.
     if let Some(world) = world.as_ref().filter(|_| grasps.is_empty() && fallback_possible) {
         let cleared: Vec<Grasp> = too_close.into_iter().filter(|g| world.check(g).is_ok()).map(score).collect();
         // Counted once, as too close: their reachability does not add to `unreachable`.
-        grasps = reachable_best_first(cleared, context, config, reach, &mut RejectionCounts::default());
+        grasps = reachable_best_first(cleared, Some(world), context, config, reach, &mut RejectionCounts::default());
         counts.kept_near_neighbour = grasps.len();
     }
     counts.kept = grasps.len();
@@ -572,12 +597,15 @@ pub(crate) fn filter_and_score(
 /// generators put the rim's far side first, [`super::family_container::far_side_first`]).
 pub const SCORE_RESOLUTION: f64 = 1e-9;
 
-/// The scored grasps sorted best first and kept where the arm reaches both
+/// The scored grasps sorted best first and kept where the gripper sweeps
+/// through none of the `world`'s seen points and the arm reaches both
 /// the pre-grasp and the grasp, at most [`GoalGraspConfig::max_grasps`] of
-/// them; the unreachable ones are counted. Inverse kinematics is the
-/// expensive test, so it runs last and stops once enough grasps are kept.
+/// them; the rejected ones are counted. The seen points and inverse
+/// kinematics are the expensive tests, so they run last and stop once enough
+/// grasps are kept.
 fn reachable_best_first(
     mut scored: Vec<Grasp>,
+    world: Option<&CollisionWorld>,
     context: &SceneContext,
     config: &GoalGraspConfig,
     reach: &dyn Reachability,
@@ -592,6 +620,10 @@ fn reachable_best_first(
     for grasp in scored {
         if grasps.len() >= limit {
             break;
+        }
+        if let Some(Err(hit)) = world.map(|w| w.check_seen_surface(&grasp)) {
+            counts.count(&Rejection::Collision(hit));
+            continue;
         }
         let at = context.base_from_scene * grasp.tool_pose(gripper);
         let pre = context.base_from_scene * grasp.pre_grasp_tool_pose(gripper, config.collision.approach_distance_m);
@@ -758,7 +790,7 @@ impl<R: Reachability> GoalGrasp<R> {
         context: &SceneContext,
     ) -> &[Result<ObjectGrasps, NoFeasibleGrasp>] {
         let results = scene_grasps(objects, context, &self.config, &self.reach);
-        let cache = self.cache.insert(SceneCache { objects: objects.to_vec(), context: *context, results });
+        let cache = self.cache.insert(SceneCache { objects: objects.to_vec(), context: context.clone(), results });
         &cache.results
     }
 
@@ -813,11 +845,17 @@ impl<R: Reachability> GoalGrasp<R> {
 
     fn cached_mapping(&self, objects: &[SceneObject], context: &SceneContext) -> Option<Vec<usize>> {
         let cache = self.cache.as_ref()?;
-        if cache.context != *context {
+        if !same_place(&cache.context, context) {
             return None;
         }
         match_scene(&cache.objects, objects, self.config.scene_change_iou)
     }
+}
+
+/// Whether two contexts put the scene in the same place (gravity, table,
+/// base transform, viewpoint); the seen points are not compared.
+fn same_place(a: &SceneContext, b: &SceneContext) -> bool {
+    a.gravity == b.gravity && a.table == b.table && a.base_from_scene == b.base_from_scene && a.viewpoint == b.viewpoint
 }
 
 /// The result with the best top grasp, or the first error when none has one.
@@ -938,7 +976,10 @@ mod tests {
         assert!(crowded.counts.too_close + crowded.counts.collision > 0);
         // Collisions are told apart by what the gripper hit, and add up.
         let c = crowded.counts;
-        assert_eq!(c.collision, c.collision_with_table + c.collision_with_target + c.collision_with_other_object);
+        assert_eq!(
+            c.collision,
+            c.collision_with_table + c.collision_with_target + c.collision_with_other_object + c.collision_with_seen_surface
+        );
         assert_eq!(alone.counts.collision_with_other_object, 0, "alone, nothing else can be hit: {}", alone.counts);
         assert!(c.collision_with_other_object > alone.counts.collision_with_other_object || c.too_close > 0, "{c}");
         assert!(c.to_string().contains(&format!("{} colliding ({} with the table", c.collision, c.collision_with_table)), "{c}");
@@ -946,6 +987,48 @@ mod tests {
             // No grasp enters from the +x face next to the wall.
             assert!(grasp.translation.x < 0.03 - 1e-9 || grasp.approach().x > -0.5);
         }
+    }
+
+    #[test]
+    fn an_object_only_the_camera_saw_removes_the_grasps_on_its_side() {
+        // The same box and wall as above, but the wall was not detected: only
+        // the points of its top (y = 0.3) and of its face towards the target
+        // (x = 0.045) tell it is there.
+        let target = resting("medicine_box", 0.0, Vector3::new(0.06, 0.05, 0.04));
+        let mut wall = Vec::new();
+        for i in 0..=40 {
+            for j in 0..=40 {
+                let (a, b) = (f64::from(i) / 40.0, f64::from(j) / 40.0);
+                wall.push(Point3::new(0.045 + 0.1 * a, 0.3, 0.7 + 0.2 * b));
+                wall.push(Point3::new(0.045, 0.3 + 0.2 * a, 0.7 + 0.2 * b));
+            }
+        }
+        let blind = object_grasps(std::slice::from_ref(&target), 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable)
+            .expect("free box");
+        let from_right = |g: &Grasp| g.translation.x > 0.03 - 1e-9 && g.approach().x < -0.5;
+        assert!(blind.grasps.iter().any(from_right), "without the points some grasps come in from the right");
+        let seeing = SceneContext { seen_surface: wall.clone().into(), ..context() };
+        let config = GoalGraspConfig::default();
+        let seen = object_grasps(std::slice::from_ref(&target), 0, &seeing, &config, &AnyPoseReachable).expect("still graspable");
+        let c = seen.counts;
+        assert!(c.collision_with_seen_surface > 0, "{c}");
+        assert!(c.to_string().contains(&format!("{} with seen points no box holds", c.collision_with_seen_surface)), "{c}");
+        assert!(!seen.grasps.is_empty() && !seen.grasps.iter().any(from_right));
+        // Every kept grasp's gripper sweeps clear of the points, as the world checks it.
+        let world = CollisionWorld::new(config.collision, context().table, [], TargetShape::None).with_seen_surface(&wall, &target.bbox, &[]);
+        assert!(seen.grasps.iter().all(|g| world.check_seen_surface(g).is_ok()));
+        // The target's own points are not obstacles to its grasps.
+        let mut own = Vec::new();
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (a, b) = (f64::from(i) / 20.0, f64::from(j) / 20.0);
+                own.push(Point3::new(-0.03 + 0.06 * a, 0.45, 0.78 + 0.04 * b));
+                own.push(Point3::new(0.03, 0.45 + 0.05 * a, 0.78 + 0.04 * b));
+            }
+        }
+        let with_own = SceneContext { seen_surface: own.into(), ..context() };
+        let unhindered = object_grasps(std::slice::from_ref(&target), 0, &with_own, &config, &AnyPoseReachable).expect("free box");
+        assert_eq!(unhindered.grasps, blind.grasps);
     }
 
     #[test]
@@ -1069,6 +1152,9 @@ mod tests {
         objects.pop();
         let tilted = SceneContext { gravity: Vector3::new(0.0, 1.0, 0.1), ..context() };
         assert!(!goal.is_cached(&objects, &tilted));
+        // A new frame of the same scene (other seen points) keeps the cache.
+        let new_frame = SceneContext { seen_surface: vec![Point3::new(0.3, 0.45, 0.8)].into(), ..context() };
+        assert!(goal.is_cached(&objects, &new_frame));
         goal.invalidate();
         assert!(!goal.is_cached(&objects, &context()));
     }

@@ -28,15 +28,21 @@ pub fn fraction_on_gripper(points_in_camera: &[Point3<f64>], camera_from_tool: &
     if points_in_camera.is_empty() {
         return 0.0;
     }
+    let envelope = own_gripper_envelope(camera_from_tool, gripper);
+    let on = points_in_camera.iter().filter(|p| envelope.contains(p)).count();
+    on as f64 / points_in_camera.len() as f64
+}
+
+/// The gripper's envelope grown by [`OWN_GRIPPER_MARGIN_M`], camera frame,
+/// with the tool at `camera_from_tool`: points inside it are the gripper's.
+pub fn own_gripper_envelope(camera_from_tool: &Isometry3<f64>, gripper: &GripperGeometry) -> OrientedBox3 {
     let (tool_from_envelope, half) = gripper.envelope_in_tool();
     let camera_from_envelope = camera_from_tool * tool_from_envelope;
-    let envelope = OrientedBox3 {
+    OrientedBox3 {
         center: Point3::from(camera_from_envelope.translation.vector),
         size: 2.0 * (half + Vector3::repeat(OWN_GRIPPER_MARGIN_M)),
         rotation: camera_from_envelope.rotation.to_rotation_matrix(),
-    };
-    let on = points_in_camera.iter().filter(|p| envelope.contains(p)).count();
-    on as f64 / points_in_camera.len() as f64
+    }
 }
 
 /// Whether a detection with these points is the robot's own gripper

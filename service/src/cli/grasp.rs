@@ -17,7 +17,7 @@ use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
-use crate::robot::perception::{Perception, SimPerception, detection_points};
+use crate::robot::perception::{Perception, SimPerception, detection_points, seen_surface};
 use handover_core::{BoxRecord, CameraIntrinsics, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use robot_io::arm::{Arm, Gripper, MotionLimits};
@@ -30,6 +30,7 @@ use robot_io::sim::scene_generator::{SceneRequest, TARGET_ID, generate};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::time::Instant;
 
 /// Distance of the pre-grasp pose behind the grasp along the approach, metres.
@@ -62,7 +63,16 @@ pub fn scene_context(base_from_camera: &Isometry3<f64>, table_z: f64) -> SceneCo
         table: Some(TablePlane { point: camera_from_base * Point3::new(0.0, 0.0, table_z), up: Unit::new_normalize(up) }),
         base_from_scene: *base_from_camera,
         viewpoint: Some(Point3::origin()),
+        seen_surface: Arc::new([]),
     }
+}
+
+/// `context` with what the camera saw in `frame` over its table as the
+/// planner's seen surface ([`seen_surface`]), the robot's own gripper left out
+/// where the tool is at `camera_from_tool`.
+pub fn seeing(context: &SceneContext, frame: &RgbdFrame, camera_from_tool: Option<&Isometry3<f64>>) -> SceneContext {
+    let Some(table) = &context.table else { return context.clone() };
+    SceneContext { seen_surface: seen_surface(frame, table, camera_from_tool).into(), ..context.clone() }
 }
 
 /// A box's footprint is refitted from its points only where at most this share
@@ -251,7 +261,8 @@ pub fn grasp(args: &GraspArgs) -> anyhow::Result<()> {
             scene_objects(&loaded.frame, &output.detections, &scene_context(&base_from_camera, 0.0))
         }
     };
-    let context = scene_context(&base_from_camera, 0.0);
+    // A frame folder does not say where the tool was: a gripper in view is taken as an obstacle.
+    let context = seeing(&scene_context(&base_from_camera, 0.0), &loaded.frame, None);
     let kinematics = XArm7Kinematics::new();
     let planned = plan(args.method, &objects, &args.target, &context, &kinematics)?;
     let records: Vec<GraspWithToolPose> = planned
@@ -596,9 +607,11 @@ fn one_trial(
     let mut perception = SimPerception::with_detectors(cell.clone(), models.cloned(), rcv_config(None, Some(&base_from_camera))?);
     let mut perceive_and_plan = |result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
         let mut perceived = perception.perceive(Some(target.class.name()))?;
-        perceived.drop_own_gripper(&(base_from_camera.inverse() * cell.arm().tool_pose()?));
+        let camera_from_tool = base_from_camera.inverse() * cell.arm().tool_pose()?;
+        perceived.drop_own_gripper(&camera_from_tool);
         let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         let start = Instant::now();
+        let context = seeing(&context, &perceived.frame, Some(&camera_from_tool));
         let planned = plan(args.method, &objects, target.class.name(), &context, kinematics);
         if result.attempts == 0 {
             // The timings are the first perception's, before any attempt.

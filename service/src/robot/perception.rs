@@ -16,7 +16,8 @@ use handover_core::detector2d::Detector2d;
 use handover_core::onnx_detector::{CameraAndViewDetectors, OnnxDetectorConfig};
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::rcv::ground_truth_detector::GroundTruthDetector;
-use handover_core::rcv::own_gripper::is_own_gripper;
+use handover_core::grasp::TablePlane;
+use handover_core::rcv::own_gripper::{is_own_gripper, own_gripper_envelope};
 use handover_core::rcv::recursion::{Detection3d, Rcv, RcvConfig};
 use robot_io::camera::RgbdCamera;
 use robot_io::sim::cell::SimCell;
@@ -52,6 +53,33 @@ pub fn detection_points(frame: &RgbdFrame, detection: &Detection3d) -> Vec<Point
             let z = frame.depth_m.get(u, v);
             (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
         })
+        .collect()
+}
+
+/// Every this many pixels along a row and a column is read for the seen surface.
+pub const SEEN_SURFACE_PIXEL_STRIDE: u32 = 2;
+/// Readings up to this high over the table top are the table's, metres
+/// **(decision)**: about four standard deviations of the depth noise at the
+/// simulated camera's distance, and under the flattest object (a phone, 8 mm).
+pub const SEEN_SURFACE_MIN_HEIGHT_M: f64 = 0.006;
+
+/// The points the camera saw over the `table` in `frame` (camera frame), for
+/// the planner's collision check ([`handover_core::grasp::SceneContext::seen_surface`]):
+/// every [`SEEN_SURFACE_PIXEL_STRIDE`]th pixel with a reading more than
+/// [`SEEN_SURFACE_MIN_HEIGHT_M`] over the table, less the robot's own gripper
+/// where the tool is at `camera_from_tool`.
+pub fn seen_surface(frame: &RgbdFrame, table: &TablePlane, camera_from_tool: Option<&Isometry3<f64>>) -> Vec<Point3<f64>> {
+    let gripper = camera_from_tool.map(|pose| own_gripper_envelope(pose, &XARM_GRIPPER));
+    let (width, height) = (frame.depth_m.width(), frame.depth_m.height());
+    (0..height)
+        .step_by(SEEN_SURFACE_PIXEL_STRIDE as usize)
+        .flat_map(|v| (0..width).step_by(SEEN_SURFACE_PIXEL_STRIDE as usize).map(move |u| (u, v)))
+        .filter_map(|(u, v)| {
+            let z = frame.depth_m.get(u, v);
+            (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
+        })
+        .filter(|p| table.height(p) > SEEN_SURFACE_MIN_HEIGHT_M)
+        .filter(|p| !gripper.as_ref().is_some_and(|g| g.contains(p)))
         .collect()
 }
 
@@ -243,6 +271,33 @@ mod tests {
         let missing = SimPerception::with_models(SimCell::new(generate(&request).expect("scene").scene, 4), Path::new("nowhere.onnx"), &view, RcvConfig::default());
         let message = format!("{:#}", missing.err().expect("a missing model is an error"));
         assert!(message.contains("nowhere.onnx"), "{message}");
+    }
+
+    #[test]
+    fn the_seen_surface_is_every_object_but_not_the_table_or_the_gripper() {
+        let generated = generate(&SceneRequest::new(8137, 7)).expect("scene");
+        let scene = generated.scene.clone();
+        let cell = SimCell::new(generated.scene, 8137);
+        let base_from_camera = scene.camera.base_from_camera;
+        let camera_from_tool = base_from_camera.inverse() * cell.arm().tool_pose().expect("pose");
+        let frame = cell.camera().next_frame().expect("frame");
+        let table = TablePlane {
+            point: base_from_camera.inverse() * Point3::new(0.0, 0.0, scene.table.height),
+            up: nalgebra::Unit::new_normalize(base_from_camera.inverse().rotation * nalgebra::Vector3::z()),
+        };
+        let with_gripper = seen_surface(&frame, &table, None);
+        let seen = seen_surface(&frame, &table, Some(&camera_from_tool));
+        assert!(seen.iter().all(|p| table.height(p) > SEEN_SURFACE_MIN_HEIGHT_M));
+        let envelope = own_gripper_envelope(&camera_from_tool, &XARM_GRIPPER);
+        assert!(with_gripper.iter().any(|p| envelope.contains(p)), "the gripper hangs in view at home");
+        assert!(seen.iter().all(|p| !envelope.contains(p)));
+        // Every object shows points inside its true box (grown by 5 mm for the depth noise).
+        for object in &scene.objects {
+            let b = object.box_in_base();
+            let grown = handover_core::OrientedBox3 { size: b.size.add_scalar(0.01), ..b };
+            let on = seen.iter().filter(|p| grown.contains(&(base_from_camera * **p))).count();
+            assert!(on >= 20, "{:?} shows {on} points", object.class);
+        }
     }
 
     #[test]

@@ -25,7 +25,7 @@ use robot_io::sim::kinematics::XArm7Kinematics;
 use super::control::{Interrupt, TaskControl};
 use super::direct_delivery::{DirectOutcome, deliver_to_hand};
 use super::events::EventHub;
-use crate::cli::grasp::{GraspMethod, LIFT_M, PRE_GRASP_M, draw_grasp, grasp_opening, plan, scene_context, scene_objects};
+use crate::cli::grasp::{GraspMethod, LIFT_M, PRE_GRASP_M, draw_grasp, grasp_opening, plan, scene_context, scene_objects, seeing};
 use crate::domain::{HandoverMode, PathChoice};
 use crate::robot::{MotionError, Perceived, RobotStation, RobotStatus, RobotView};
 use crate::store::Store;
@@ -357,6 +357,8 @@ impl Worker {
     fn grasp(&mut self, task: &Task, perceived: &Perceived, target: usize, limits: &MotionLimits) -> anyhow::Result<Step<()>> {
         let geometry = self.station.geometry;
         let context = scene_context(&geometry.base_from_camera, geometry.table_z);
+        let camera_from_tool = self.station.arm.tool_pose().ok().map(|tool| geometry.base_from_camera.inverse() * tool);
+        let context = seeing(&context, &perceived.frame, camera_from_tool.as_ref());
         let mut objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         // Only the chosen detection keeps the class, so the planner grasps that one.
         for (i, object) in objects.iter_mut().enumerate() {
