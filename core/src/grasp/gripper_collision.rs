@@ -34,7 +34,9 @@
 //! be narrower than the object (a bottle half hidden behind another), and an
 //! object the detector missed has no box at all; on the simulated trials the
 //! fingers hit a neighbour on the way down in 11 of 1,395 held-out grasps
-//! that the boxes had cleared. The points are tested one by one, so
+//! that the boxes had cleared. The points sit in cubic cells
+//! ([`SEEN_CELL_M`]) and a part reads only the cells its swept box's bounds
+//! overlap; that is still dearer than the box tests, so
 //! [`CollisionWorld::check_seen_surface`] is meant for the few grasps that
 //! pass everything else.
 //!
@@ -670,6 +672,31 @@ mod tests {
         // Out of the gripper's reach: dropped.
         let far: Vec<Point3<f64>> = in_path.iter().map(|p| p + Vector3::new(0.5, 0.0, 0.0)).collect();
         assert_eq!(world().with_seen_surface(&far, &cube(0.0), &[]).seen_surface_len(), 0);
+    }
+
+    #[test]
+    fn counting_points_by_cells_matches_testing_every_point() {
+        // A deterministic scatter over 30 cm and boxes of many poses and sizes.
+        let unit = |i: u32, k: u32| f64::from((i.wrapping_mul(2_654_435_761).wrapping_add(k.wrapping_mul(40_503))) % 1000) / 1000.0;
+        let points: Vec<Point3<f64>> = (0..3000).map(|i| Point3::new(0.3 * unit(i, 1), 0.3 * unit(i, 2), 0.3 * unit(i, 3))).collect();
+        let cells = PointCells::new(&points, SEEN_CELL_M);
+        let mut inside_some = 0;
+        for b in 0..40 {
+            let rotation = nalgebra::UnitQuaternion::from_euler_angles(3.0 * unit(b, 4), 3.0 * unit(b, 5), 3.0 * unit(b, 6));
+            let pose = Isometry3::from_parts(nalgebra::Translation3::new(0.3 * unit(b, 7), 0.3 * unit(b, 8), 0.3 * unit(b, 9)), rotation);
+            let half = Vector3::new(0.005 + 0.05 * unit(b, 10), 0.005 + 0.02 * unit(b, 11), 0.01 + 0.07 * unit(b, 12));
+            let every = points
+                .iter()
+                .filter(|p| {
+                    let q = pose.inverse_transform_point(p);
+                    q.x.abs() < half.x && q.y.abs() < half.y && q.z.abs() < half.z
+                })
+                .count();
+            assert_eq!(cells.count_in_box(&pose, &half, usize::MAX), every, "box {b}");
+            assert_eq!(cells.count_in_box(&pose, &half, 2), every.min(2));
+            inside_some += usize::from(every > 0);
+        }
+        assert!(inside_some > 20, "most boxes hold points: {inside_some}");
     }
 
     #[test]
