@@ -35,7 +35,10 @@
 //! a box is the target detected twice or a box that spans it. When Eq. 6.4
 //! drops every candidate, those it alone dropped are kept if the gripper
 //! collision check clears them ([`GoalGraspConfig::near_neighbour_fallback`]);
-//! [`RejectionCounts`] says how many of each.
+//! [`RejectionCounts`] says how many of each. Where the context carries the
+//! camera's points ([`SceneContext::seen_surface`]), the grasps that pass
+//! everything else are also checked against those that are not the target's,
+//! best first, before their reachability.
 //!
 //! # Bad input
 //!
