@@ -63,9 +63,9 @@
 //!   box's longer level side as cut short ([`lengthen_hidden_side`]).
 //!
 //! - **Tool** lying on the table (pen, screwdriver): its yaw, length and
-//!   round section from its points ([`fit_lying_tool`]).
+//!   round section from its points (`fit_lying_tool`).
 //! - **Curved** lying on the table (cucumber, banana) with its box turned
-//!   about its length: turned back level ([`level_lying_fruit`]).
+//!   about its length: turned back level (`level_lying_fruit`).
 //!
 //! Other families are returned unchanged.
 
@@ -640,9 +640,9 @@ const GEOMETRIC_CIRCLE_STEPS: usize = 10;
 /// (Gauss-Newton from `start`, e.g. Kasa's [`fit_circle`]): Kasa's algebraic
 /// fit draws a circle through a noisy arc of under half a turn too small,
 /// which is all a camera sees of a cylinder's body. Points more than
-/// [`CIRCLE_OUTLIER_SIGMAS`] robust sigmas (from the median residual) off
+/// `CIRCLE_OUTLIER_SIGMAS` robust sigmas (from the median residual) off
 /// the circle are left out and it is fitted again, up to
-/// [`CIRCLE_TRIM_ROUNDS`] times: a neighbour's points in the band pulled a
+/// `CIRCLE_TRIM_ROUNDS` times: a neighbour's points in the band pulled a
 /// jar's circle 17 mm off.
 pub fn refine_circle_geometrically(points: &[(f64, f64)], start: (f64, f64, f64)) -> (f64, f64, f64) {
     let mut circle = gauss_newton_circle(points, start);

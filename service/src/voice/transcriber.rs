@@ -288,7 +288,7 @@ pub fn clean_transcript(raw: &str) -> String {
 /// Longest run of words (a phrase) that [`collapse_repeats`] looks for repeats of.
 const MAX_REPEATED_PHRASE: usize = 24;
 
-/// Replaces a phrase of up to [`MAX_REPEATED_PHRASE`] words said several times in a row by one
+/// Replaces a phrase of up to `MAX_REPEATED_PHRASE` words said several times in a row by one
 /// occurrence, comparing words without case and punctuation, and drops a cut-off repeat at the
 /// end ("I want the cup. I want the cup. I want" -> "I want the cup."). Whisper's decoder, given
 /// a short clip, sometimes repeats its last phrase until its token budget runs out; a person
