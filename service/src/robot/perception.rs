@@ -46,14 +46,13 @@ impl Perceived {
 
 /// The camera-frame points of a detection's segmented pixels in `frame` (those with a valid depth).
 pub fn detection_points(frame: &RgbdFrame, detection: &Detection3d) -> Vec<Point3<f64>> {
-    detection
-        .pixels
-        .iter()
-        .filter_map(|&(u, v)| {
-            let z = frame.depth_m.get(u, v);
-            (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
-        })
-        .collect()
+    detection.pixels.iter().filter_map(|&(u, v)| pixel_point(frame, u, v)).collect()
+}
+
+/// The camera-frame point of pixel (u, v) of `frame`, where it has a valid depth.
+fn pixel_point(frame: &RgbdFrame, u: u32, v: u32) -> Option<Point3<f64>> {
+    let z = frame.depth_m.get(u, v);
+    (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
 }
 
 /// Every this many pixels along a row and a column is read for the seen surface.
@@ -74,10 +73,7 @@ pub fn seen_surface(frame: &RgbdFrame, table: &TablePlane, camera_from_tool: Opt
     (0..height)
         .step_by(SEEN_SURFACE_PIXEL_STRIDE as usize)
         .flat_map(|v| (0..width).step_by(SEEN_SURFACE_PIXEL_STRIDE as usize).map(move |u| (u, v)))
-        .filter_map(|(u, v)| {
-            let z = frame.depth_m.get(u, v);
-            (z > 0.0 && z.is_finite()).then(|| frame.intrinsics.unproject(u, v, f64::from(z)))
-        })
+        .filter_map(|(u, v)| pixel_point(frame, u, v))
         .filter(|p| table.height(p) > SEEN_SURFACE_MIN_HEIGHT_M)
         .filter(|p| !gripper.as_ref().is_some_and(|g| g.contains(p)))
         .collect()
@@ -281,10 +277,7 @@ mod tests {
         let base_from_camera = scene.camera.base_from_camera;
         let camera_from_tool = base_from_camera.inverse() * cell.arm().tool_pose().expect("pose");
         let frame = cell.camera().next_frame().expect("frame");
-        let table = TablePlane {
-            point: base_from_camera.inverse() * Point3::new(0.0, 0.0, scene.table.height),
-            up: nalgebra::Unit::new_normalize(base_from_camera.inverse().rotation * nalgebra::Vector3::z()),
-        };
+        let table = crate::cli::grasp::scene_context(&base_from_camera, scene.table.height).table.expect("table");
         let with_gripper = seen_surface(&frame, &table, None);
         let seen = seen_surface(&frame, &table, Some(&camera_from_tool));
         assert!(seen.iter().all(|p| table.height(p) > SEEN_SURFACE_MIN_HEIGHT_M));
