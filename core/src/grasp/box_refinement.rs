@@ -63,7 +63,9 @@
 //!   box's longer level side as cut short ([`lengthen_hidden_side`]).
 //!
 //! - **Tool** lying on the table (pen, screwdriver): its yaw, length and
-//!   round section from its points (`fit_lying_tool`).
+//!   round section from its points (`fit_lying_round`).
+//! - **Cylinder** lying on the table (a bottle on its side): the same, with
+//!   the box's own yaw.
 //! - **Curved** lying on the table (cucumber, banana) with its box turned
 //!   about its length: turned back level (`level_lying_fruit`).
 //!
@@ -71,6 +73,7 @@
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 
+use crate::geometry::point_clusters::largest_cluster;
 use crate::oriented_box::OrientedBox3;
 use crate::shape_family::ShapeFamily;
 
@@ -125,8 +128,9 @@ pub fn refine_box_with_points(
         ShapeFamily::Container => fit_upright(&near, &frame, bbox, table, Band::Rim),
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
         ShapeFamily::Cylinder if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body),
+        ShapeFamily::Cylinder => fit_lying_round(&near, bbox, &g, table, LyingYaw::Box),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
-        ShapeFamily::Tool => fit_lying_tool(&near, bbox, &g, table),
+        ShapeFamily::Tool => fit_lying_round(&near, bbox, &g, table, LyingYaw::Points),
         ShapeFamily::Curved => level_lying_fruit(&near, bbox, &g, table),
         _ => None,
     };
@@ -332,6 +336,15 @@ fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f6
     Some(OrientedBox3 { center, size: Vector3::new(bbox.size[longest], top, wider.max(top)), rotation: frame })
 }
 
+/// Where [`fit_lying_round`] takes a lying object's yaw from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum LyingYaw {
+    /// The principal axis of the points' spread over the table (a tool: RCV's box of a pen can be 15 degrees off).
+    Points,
+    /// The box's longest edge, made level (a cylinder).
+    Box,
+}
+
 /// A lying tool's points lower than this over the table are left out of its
 /// fit, metres: the table's own points at the mask's edge.
 pub const TOOL_TABLE_BAND_M: f64 = 0.002;
@@ -351,27 +364,47 @@ pub const TOOL_EDGE_QUANTILE: f64 = 0.01;
 /// only near the top. A pen is a centimetre thick, and RCV's
 /// box of it came up to 15 degrees off its yaw and two to three times as
 /// wide: the pinches across that box closed on the shaft at two places along
-/// it, and slipped. `None` where the box does not lie, or the points' length
-/// is implausible for it.
-fn fit_lying_tool(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane) -> Option<OrientedBox3> {
+/// it, and slipped. `None` where the box does not lie, the points' length
+/// is implausible for it, or their top is as high as they are long.
+///
+/// A cylinder lying on the table (a water bottle on its side) is rebuilt the
+/// same way, with the box's own yaw ([`LyingYaw::Box`]): RCV's box of it came
+/// up to 50% too deep along the camera's view (flying pixels on the far side),
+/// and the symmetric completion carried that to its height, so every grasp
+/// was planned wider than the stroke. The straight sides of its silhouette
+/// give RCV a good yaw, which the spread of a half-seen bottle's points (its
+/// neck, its far flank unseen) turned 6 degrees on a large can.
+fn fit_lying_round(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane, yaw: LyingYaw) -> Option<OrientedBox3> {
     let longest = bbox.size.imax();
-    if bbox.rotation.matrix().column(longest).dot(g).abs() > LYING_TOLERANCE_DEG.to_radians().sin() {
+    let long_axis = bbox.rotation.matrix().column(longest).into_owned();
+    if long_axis.dot(g).abs() > LYING_TOLERANCE_DEG.to_radians().sin() {
         return None;
     }
-    let frame = upright_frame(bbox, g);
+    let frame = match yaw {
+        LyingYaw::Points => upright_frame(bbox, g),
+        LyingYaw::Box => {
+            let along = (long_axis - g * long_axis.dot(g)).try_normalize(1e-9)?;
+            Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[along, *g, along.cross(g)]))
+        }
+    };
     let (local, top) = on_the_table(points, &frame, table)?;
     // The table's (x, y) as the object frame's (x, z), which `chord_angle` turns about y.
     let plan: Vec<Point3<f64>> = local.iter().filter(|q| q.z >= TOOL_TABLE_BAND_M).map(|q| Point3::new(q.x, 0.0, q.y)).collect();
     if plan.len() < MIN_FIT_POINTS {
         return None;
     }
-    let (sin, cos) = chord_angle(&plan).sin_cos();
+    let angle = match yaw {
+        LyingYaw::Points => chord_angle(&plan),
+        LyingYaw::Box => 0.0,
+    };
+    let (sin, cos) = angle.sin_cos();
     let along = |x: f64, y: f64| x * cos + y * sin;
     let across = |x: f64, y: f64| -x * sin + y * cos;
     let mut along_values: Vec<f64> = plan.iter().map(|p| along(p.x, p.z)).collect();
     along_values.sort_by(f64::total_cmp);
     let (start, end) = (nearest_rank(&along_values, TOOL_EDGE_QUANTILE), nearest_rank(&along_values, 1.0 - TOOL_EDGE_QUANTILE));
-    if !plausible((end - start) / 2.0, bbox.size[longest] / 2.0, PLAUSIBLE_RATIO) {
+    // Higher than long, the object stands: a jar whose lower half was hidden had a box longest across.
+    if !plausible((end - start) / 2.0, bbox.size[longest] / 2.0, PLAUSIBLE_RATIO) || top >= end - start {
         return None;
     }
     // The near flank's widest points lie at mid-height; flying pixels at its silhouette lie lower.
@@ -400,10 +433,36 @@ fn fit_lying_tool(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>,
 /// the whole footprint.
 pub const FOOTPRINT_HEIGHT_FRACTION: f64 = 0.5;
 
+/// A box's footprint is fitted to its points at least this high over the
+/// table, metres: above the table's own readings at the mask's edge (the
+/// simulated camera's depth noise is about 1.5 mm there) and under half the
+/// flattest box (a phone, 8 mm).
+pub const FOOTPRINT_CLEARANCE_M: f64 = 0.003;
+
+/// A box's points are linked into clusters at this distance, metres
+/// ([`largest_cluster`]): longer than the 4.2 mm between neighbouring pixels'
+/// points on a level face at the far end of the simulated camera's table
+/// (1.1 m away, seen 32 degrees from level), and shorter than the 7 mm between a phone lying
+/// flat and the foot of a box face beside it, whose strip came with the
+/// phone's points and made its footprint square.
+pub const FOOTPRINT_LINK_M: f64 = 0.006;
+
+/// The largest cluster stands for the box only where it holds at least this
+/// share of the points clear of the table **(decision)**: a neighbour's strip
+/// is a small part (6-10% on the phones it was seen with), while RCV's even
+/// subsample of a large box's points (at most 2,500 per frustum) leaves rows
+/// further apart than the link, which break it into pieces of a fifth or
+/// less; and two pieces of comparable size (a remote half under a medicine
+/// box lying across it) do not say which is the object.
+pub const FOOTPRINT_MIN_CLUSTER_SHARE: f64 = 0.8;
+
 /// A box standing on one of its faces, rebuilt on its footprint: its yaw and
 /// horizontal edges from the smallest rectangle holding its upper points
 /// ([`trimmed_min_area_rectangle`]), its top from the points and its bottom on
-/// the table.
+/// the table. The points are first cut to the largest cluster of those
+/// [`FOOTPRINT_CLEARANCE_M`] clear of the table, linked at [`FOOTPRINT_LINK_M`],
+/// where it holds [`FOOTPRINT_MIN_CLUSTER_SHARE`] of them: a neighbour's strip
+/// in the segmentation is not the object.
 fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &OrientedBox3, table: &TablePlane) -> Option<OrientedBox3> {
     let m = frame.matrix();
     let g = m.column(1).into_owned();
@@ -411,8 +470,17 @@ fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &Oriented
     if most_vertical < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return None;
     }
-    let (local, top) = on_the_table(points, frame, table)?;
-    let upper: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| (q.x, q.y)).collect();
+    let (local, _) = on_the_table(points, frame, table)?;
+    // The object's own points: the largest cluster clear of the table, where it holds most of them.
+    let clear: Vec<Point3<f64>> = local.iter().filter(|q| q.z >= FOOTPRINT_CLEARANCE_M).map(|q| Point3::from(*q)).collect();
+    let cluster = largest_cluster(&clear, FOOTPRINT_LINK_M);
+    let body: Vec<Vector3<f64>> = if cluster.len() as f64 >= FOOTPRINT_MIN_CLUSTER_SHARE * clear.len() as f64 {
+        cluster.into_iter().map(|i| clear[i].coords).collect()
+    } else {
+        clear.iter().map(|p| p.coords).collect()
+    };
+    let top = percentile(body.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
+    let upper: Vec<(f64, f64)> = body.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| (q.x, q.y)).collect();
     if upper.len() < MIN_FIT_POINTS {
         return None;
     }
@@ -922,6 +990,49 @@ mod tests {
     }
 
     #[test]
+    fn a_neighbours_face_in_a_phones_points_is_left_out_of_its_footprint() {
+        // The phone of the test above at 30 degrees, with a strip of a taller
+        // neighbour's face 10 mm past its far long side in its points (a 1 mm
+        // grid, 0 to 15 mm high, facing the camera), and RCV's box around both.
+        let (size, yaw) = (Vector3::new(0.15, 0.009, 0.076), 30f64.to_radians());
+        let (centre, long, mut points) = seen_flat_box(yaw, size);
+        let across = Vector3::new(-yaw.sin(), 0.0, yaw.cos());
+        let phone_points = points.len();
+        for i in 0..=100 {
+            for k in 0..=15 {
+                let p = Point3::new(centre.x, 0.5, centre.z) + long * (i as f64 * 0.001 - 0.05) + across * 0.048 - Vector3::y() * (k as f64 * 0.001);
+                points.push(p);
+            }
+        }
+        assert!(points.len() - phone_points > 1600, "a strip of {} points", points.len() - phone_points);
+        let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[long, Vector3::y(), long.cross(&Vector3::y())]));
+        let seen = OrientedBox3 { center: centre + across * 0.024 - Vector3::y() * 0.004, size: Vector3::new(0.155, 0.016, 0.126), rotation };
+        let done = refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table()));
+        let m = done.rotation.matrix();
+        let k = (0..3).max_by(|a, b| m.column(*a).dot(&long).abs().total_cmp(&m.column(*b).dot(&long).abs())).expect("three axes");
+        let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("three axes");
+        let across_axis = 3 - k - vertical;
+        assert!((done.size[k] / 0.15 - 1.0).abs() < 0.025, "{:?}", done.size);
+        assert!((done.size[across_axis] / 0.076 - 1.0).abs() < 0.025, "{:?}", done.size);
+        assert!((done.size[vertical] - 0.009).abs() < 1e-3, "{:?}", done.size);
+        assert!((done.center - centre).norm() < 1e-3, "{:?}", done.center);
+    }
+
+    #[test]
+    fn two_pieces_of_comparable_size_are_both_kept_in_the_footprint() {
+        // Two phones 10 mm apart across their width, one box around both: the
+        // larger piece holds half the points, too few to stand for the object.
+        let size = Vector3::new(0.15, 0.009, 0.076);
+        let (centre, _, mut points) = seen_flat_box(0.0, size);
+        let second: Vec<Point3<f64>> = points.iter().map(|p| p + Vector3::new(0.0, 0.0, 0.086)).collect();
+        points.extend(second);
+        let seen = OrientedBox3 { center: centre + Vector3::new(0.0, 0.0, 0.043), size: Vector3::new(0.155, 0.012, 0.165), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table()));
+        let across = (0..3).max_by(|a, b| done.rotation.matrix().column(*a).z.abs().total_cmp(&done.rotation.matrix().column(*b).z.abs())).expect("three axes");
+        assert!((done.size[across] / 0.162 - 1.0).abs() < 0.025, "{:?}", done.size);
+    }
+
+    #[test]
     fn a_lemon_seen_from_above_gets_its_centre_from_its_apex_and_its_axes_from_an_ellipse() {
         for yaw_deg in [0.0, 30.0, 75.0, 120.0] {
             let yaw = f64::to_radians(yaw_deg);
@@ -1103,9 +1214,47 @@ mod tests {
         assert!(off < 1.5e-3, "{:?} is {off} m off the axis", done.center);
         assert!((done.size.x - 2.0 * radius).abs() < 2e-3 && (done.size.z - 2.0 * radius).abs() < 2e-3, "the body: {:?}", done.size);
         assert!((done.size.y - height).abs() < 2e-3, "its height: {:?}", done.size);
-        // A bottle lying on its side (the box's longest edge level) is left as it was.
+        // A box lying level over these standing points is implausible for them and kept.
         let lying = OrientedBox3 { size: Vector3::new(height, 0.07, 0.07), ..seen };
         assert_eq!(refine_box_with_points(&lying, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table())), lying);
+    }
+
+    #[test]
+    fn a_bottle_lying_on_its_side_gets_its_section_from_its_top_and_near_flank() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A water bottle lying along x on the table (camera y = 0.5) at depth
+        // 0.5: body radius 36 mm for 15 cm, a neck of 15 mm for 6 cm more,
+        // the half the camera at the origin sees, with 1 mm of depth noise.
+        let (radius, neck) = (0.036, 0.015);
+        let axis = Point3::new(0.0, 0.5 - radius, 0.5);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let noise = Normal::new(0.0, 0.001).expect("a spread");
+        let mut points = Vec::new();
+        for i in 0..=210 {
+            let x = -0.105 + i as f64 * 0.001;
+            let r = if x < 0.045 { radius } else { neck };
+            for k in 0..360 {
+                let a = std::f64::consts::TAU * k as f64 / 360.0;
+                let radial = Vector3::new(0.0, a.sin(), a.cos());
+                // The neck rests on nothing: it lies on the body's axis.
+                let p = Point3::new(x, axis.y, axis.z) + radial * r;
+                if radial.dot(&(Point3::origin() - p)) > 0.0 && p.y <= 0.5 {
+                    points.push(p + p.coords.normalize() * noise.sample(&mut rng));
+                }
+            }
+        }
+        // RCV's box: 50% too deep along the view and 15 mm behind the axis;
+        // completed to a square section, 108 mm high too.
+        let seen = OrientedBox3 { center: Point3::new(0.0, 0.5 - 0.054, 0.515), size: Vector3::new(0.21, 0.108, 0.108), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
+        let m = done.rotation.matrix();
+        assert!(m.column(0).x.abs() > 0.9999, "the box's own yaw is kept: {m:?}");
+        assert!((done.size.y - 2.0 * radius).abs() < 2.5e-3 && (done.size.z - 2.0 * radius).abs() < 2.5e-3, "the section: {:?}", done.size);
+        let off = Vector3::new(0.0, done.center.y - axis.y, done.center.z - axis.z).norm();
+        assert!(off < 2.5e-3, "{:?} is {off} m off the axis", done.center);
+        // The ends' quantiles (TOOL_EDGE_QUANTILE) take about 2 mm off each.
+        assert!((done.size.x - 0.21).abs() < 6e-3, "its length: {:?}", done.size);
     }
 
     #[test]

@@ -1,0 +1,138 @@
+//! Connected clusters of a point cloud **(decision, beyond the thesis)**.
+//!
+//! Two points are linked when they lie within a link distance of each other,
+//! and a cluster is a set of points joined by a chain of links (single
+//! linkage). A segmented object's points can carry a strip of a neighbour's
+//! surface (the foot of a box's face next to a phone lying flat), which a fit
+//! taking every point for the object stretches to; the object itself is the
+//! largest cluster when the link is shorter than the gap between them and
+//! longer than the camera's spacing between neighbouring points on a surface.
+//!
+//! The neighbours within the link come from a k-d tree ([`kiddo`]), and the
+//! links are joined with a union-find (path halving, union by size).
+
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
+use nalgebra::Point3;
+
+/// The indices of the points in the largest cluster of `points` linked at
+/// `link_m` (ascending; the earliest-found cluster where two are as large);
+/// empty for no points.
+pub fn largest_cluster(points: &[Point3<f64>], link_m: f64) -> Vec<usize> {
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let coordinates: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
+    let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coordinates);
+    let mut sets = DisjointSets::new(points.len());
+    for (i, q) in coordinates.iter().enumerate() {
+        for neighbour in tree.within_unsorted::<SquaredEuclidean>(q, link_m * link_m) {
+            sets.union(i, neighbour.item as usize);
+        }
+    }
+    let roots: Vec<usize> = (0..points.len()).map(|i| sets.root(i)).collect();
+    let Some(largest) = (0..points.len()).max_by(|a, b| sets.size[roots[*a]].cmp(&sets.size[roots[*b]]).then(b.cmp(a))).map(|i| roots[i]) else {
+        return Vec::new();
+    };
+    (0..points.len()).filter(|i| roots[*i] == largest).collect()
+}
+
+/// Union-find over `0..n`.
+struct DisjointSets {
+    parent: Vec<usize>,
+    /// The size of the set a root heads (meaningless for non-roots).
+    size: Vec<usize>,
+}
+
+impl DisjointSets {
+    fn new(n: usize) -> DisjointSets {
+        DisjointSets { parent: (0..n).collect(), size: vec![1; n] }
+    }
+
+    fn root(&mut self, mut i: usize) -> usize {
+        while self.parent[i] != i {
+            self.parent[i] = self.parent[self.parent[i]];
+            i = self.parent[i];
+        }
+        i
+    }
+
+    fn union(&mut self, a: usize, b: usize) {
+        let (mut a, mut b) = (self.root(a), self.root(b));
+        if a == b {
+            return;
+        }
+        if self.size[a] < self.size[b] {
+            std::mem::swap(&mut a, &mut b);
+        }
+        self.parent[b] = a;
+        self.size[a] += self.size[b];
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// A grid of `nx` x `ny` points `step` apart from `origin`, in the z = 0 plane.
+    fn sheet(origin: (f64, f64), nx: usize, ny: usize, step: f64) -> Vec<Point3<f64>> {
+        (0..nx).flat_map(|i| (0..ny).map(move |j| Point3::new(origin.0 + i as f64 * step, origin.1 + j as f64 * step, 0.0))).collect()
+    }
+
+    #[test]
+    fn a_strip_beyond_the_link_is_left_out_of_the_larger_sheet() {
+        // A 30 x 15 sheet 2 mm apart and a 3 x 10 strip whose nearest point is 7 mm past its edge.
+        let mut points = sheet((0.0, 0.0), 30, 15, 0.002);
+        let strip = sheet((0.058 + 0.007, 0.0), 3, 10, 0.002);
+        points.extend(strip);
+        let cluster = largest_cluster(&points, 0.006);
+        assert_eq!(cluster, (0..450).collect::<Vec<_>>());
+        // Linked at 8 mm, the gap is bridged.
+        assert_eq!(largest_cluster(&points, 0.008).len(), 480);
+    }
+
+    #[test]
+    fn a_chain_of_links_joins_points_far_apart() {
+        // 20 points 5 mm apart on a line: one cluster at a 6 mm link, single points at 4 mm.
+        let line: Vec<Point3<f64>> = (0..20).map(|i| Point3::new(i as f64 * 0.005, 0.0, 0.0)).collect();
+        assert_eq!(largest_cluster(&line, 0.006).len(), 20);
+        assert_eq!(largest_cluster(&line, 0.004), vec![0]);
+        assert!(largest_cluster(&[], 0.006).is_empty());
+    }
+
+    /// The largest cluster by a breadth-first walk over every pair (the second method).
+    fn largest_by_walk(points: &[Point3<f64>], link: f64) -> Vec<usize> {
+        let mut label = vec![usize::MAX; points.len()];
+        let mut sizes = Vec::new();
+        for start in 0..points.len() {
+            if label[start] != usize::MAX {
+                continue;
+            }
+            let id = sizes.len();
+            let (mut queue, mut size) = (vec![start], 0);
+            label[start] = id;
+            while let Some(i) = queue.pop() {
+                size += 1;
+                for j in 0..points.len() {
+                    if label[j] == usize::MAX && (points[i] - points[j]).norm() <= link {
+                        label[j] = id;
+                        queue.push(j);
+                    }
+                }
+            }
+            sizes.push(size);
+        }
+        let best = (0..sizes.len()).fold(0, |best, id| if sizes[id] > sizes[best] { id } else { best });
+        (0..points.len()).filter(|i| label[*i] == best).collect()
+    }
+
+    #[test]
+    fn the_tree_and_a_walk_over_every_pair_find_the_same_cluster() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..20 {
+            let points: Vec<Point3<f64>> =
+                (0..300).map(|_| Point3::new(rng.random_range(0.0..0.1), rng.random_range(0.0..0.1), rng.random_range(0.0..0.02))).collect();
+            assert_eq!(largest_cluster(&points, 0.008), largest_by_walk(&points, 0.008));
+        }
+    }
+}
