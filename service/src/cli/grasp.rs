@@ -86,7 +86,7 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
-/// spheres', containers', flat rings', upright cylinders', lying tools' and turned lying fruits' boxes refined
+/// spheres', containers', flat rings', upright and lying cylinders', lying tools' and turned lying fruits' boxes refined
 /// from their points and the table ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
 /// (where more does, their longer level side taken as at least
