@@ -8,16 +8,18 @@
 //! largest cluster when the link is shorter than the gap between them and
 //! longer than the camera's spacing between neighbouring points on a surface.
 //!
-//! The neighbours within the link come from a k-d tree ([`kiddo`]), and the
-//! links are joined with a union-find (path halving, union by size).
+//! The neighbours within the link come from a k-d tree ([`kiddo`], already
+//! RCV's for its normals), and the links are joined with a small union-find
+//! (path halving, union by size), written here: no crate on the machine's
+//! list offers single-linkage clusters over a k-d tree.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
 
-/// The indices of the points in the largest cluster of `points` linked at
-/// `link_m` (ascending; the earliest-found cluster where two are as large);
-/// empty for no points.
-pub fn largest_cluster(points: &[Point3<f64>], link_m: f64) -> Vec<usize> {
+/// The clusters of `points` linked at `link_m`, as indices into `points`:
+/// the largest first (of two as large, the one holding the earlier point),
+/// each in ascending order; empty for no points.
+pub fn connected_clusters(points: &[Point3<f64>], link_m: f64) -> Vec<Vec<usize>> {
     if points.is_empty() {
         return Vec::new();
     }
@@ -29,11 +31,19 @@ pub fn largest_cluster(points: &[Point3<f64>], link_m: f64) -> Vec<usize> {
             sets.union(i, neighbour.item as usize);
         }
     }
-    let roots: Vec<usize> = (0..points.len()).map(|i| sets.root(i)).collect();
-    let Some(largest) = (0..points.len()).max_by(|a, b| sets.size[roots[*a]].cmp(&sets.size[roots[*b]]).then(b.cmp(a))).map(|i| roots[i]) else {
-        return Vec::new();
-    };
-    (0..points.len()).filter(|i| roots[*i] == largest).collect()
+    // Clusters in the order of their first point, then the largest first (a stable sort keeps that order among equals).
+    let mut slot_of_root = vec![usize::MAX; points.len()];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
+    for i in 0..points.len() {
+        let root = sets.root(i);
+        if slot_of_root[root] == usize::MAX {
+            slot_of_root[root] = clusters.len();
+            clusters.push(Vec::new());
+        }
+        clusters[slot_of_root[root]].push(i);
+    }
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
+    clusters
 }
 
 /// Union-find over `0..n`.
@@ -85,34 +95,33 @@ mod tests {
         let mut points = sheet((0.0, 0.0), 30, 15, 0.002);
         let strip = sheet((0.058 + 0.007, 0.0), 3, 10, 0.002);
         points.extend(strip);
-        let cluster = largest_cluster(&points, 0.006);
-        assert_eq!(cluster, (0..450).collect::<Vec<_>>());
+        let clusters = connected_clusters(&points, 0.006);
+        assert_eq!(clusters, vec![(0..450).collect::<Vec<_>>(), (450..480).collect()]);
         // Linked at 8 mm, the gap is bridged.
-        assert_eq!(largest_cluster(&points, 0.008).len(), 480);
+        assert_eq!(connected_clusters(&points, 0.008), vec![(0..480).collect::<Vec<_>>()]);
     }
 
     #[test]
     fn a_chain_of_links_joins_points_far_apart() {
         // 20 points 5 mm apart on a line: one cluster at a 6 mm link, single points at 4 mm.
         let line: Vec<Point3<f64>> = (0..20).map(|i| Point3::new(i as f64 * 0.005, 0.0, 0.0)).collect();
-        assert_eq!(largest_cluster(&line, 0.006).len(), 20);
-        assert_eq!(largest_cluster(&line, 0.004), vec![0]);
-        assert!(largest_cluster(&[], 0.006).is_empty());
+        assert_eq!(connected_clusters(&line, 0.006).len(), 1);
+        assert_eq!(connected_clusters(&line, 0.004), (0..20).map(|i| vec![i]).collect::<Vec<_>>());
+        assert!(connected_clusters(&[], 0.006).is_empty());
     }
 
-    /// The largest cluster by a breadth-first walk over every pair (the second method).
-    fn largest_by_walk(points: &[Point3<f64>], link: f64) -> Vec<usize> {
+    /// The clusters by a breadth-first walk over every pair (the second method), largest first.
+    fn clusters_by_walk(points: &[Point3<f64>], link: f64) -> Vec<Vec<usize>> {
         let mut label = vec![usize::MAX; points.len()];
-        let mut sizes = Vec::new();
+        let mut clusters: Vec<Vec<usize>> = Vec::new();
         for start in 0..points.len() {
             if label[start] != usize::MAX {
                 continue;
             }
-            let id = sizes.len();
-            let (mut queue, mut size) = (vec![start], 0);
+            let id = clusters.len();
+            let mut queue = vec![start];
             label[start] = id;
             while let Some(i) = queue.pop() {
-                size += 1;
                 for j in 0..points.len() {
                     if label[j] == usize::MAX && (points[i] - points[j]).norm() <= link {
                         label[j] = id;
@@ -120,19 +129,21 @@ mod tests {
                     }
                 }
             }
-            sizes.push(size);
+            clusters.push((0..points.len()).filter(|i| label[*i] == id).collect());
         }
-        let best = (0..sizes.len()).fold(0, |best, id| if sizes[id] > sizes[best] { id } else { best });
-        (0..points.len()).filter(|i| label[*i] == best).collect()
+        clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
+        clusters
     }
 
     #[test]
-    fn the_tree_and_a_walk_over_every_pair_find_the_same_cluster() {
+    fn the_tree_and_a_walk_over_every_pair_find_the_same_clusters() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         for _ in 0..20 {
             let points: Vec<Point3<f64>> =
                 (0..300).map(|_| Point3::new(rng.random_range(0.0..0.1), rng.random_range(0.0..0.1), rng.random_range(0.0..0.02))).collect();
-            assert_eq!(largest_cluster(&points, 0.008), largest_by_walk(&points, 0.008));
+            let clusters = connected_clusters(&points, 0.008);
+            assert!(clusters.len() > 1 && clusters[0].len() > 1, "a cloud with several clusters: {:?}", clusters.iter().map(Vec::len).collect::<Vec<_>>());
+            assert_eq!(clusters, clusters_by_walk(&points, 0.008));
         }
     }
 }

@@ -73,7 +73,7 @@
 
 use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
 
-use crate::geometry::point_clusters::largest_cluster;
+use crate::geometry::point_clusters::connected_clusters;
 use crate::oriented_box::OrientedBox3;
 use crate::shape_family::ShapeFamily;
 
@@ -440,7 +440,7 @@ pub const FOOTPRINT_HEIGHT_FRACTION: f64 = 0.5;
 pub const FOOTPRINT_CLEARANCE_M: f64 = 0.003;
 
 /// A box's points are linked into clusters at this distance, metres
-/// ([`largest_cluster`]): longer than the 4.2 mm between neighbouring pixels'
+/// ([`connected_clusters`]): longer than the 4.2 mm between neighbouring pixels'
 /// points on a level face at the far end of the simulated camera's table
 /// (1.1 m away, seen 32 degrees from level), and shorter than the 7 mm between a phone lying
 /// flat and the foot of a box face beside it, whose strip came with the
@@ -456,13 +456,35 @@ pub const FOOTPRINT_LINK_M: f64 = 0.006;
 /// box lying across it) do not say which is the object.
 pub const FOOTPRINT_MIN_CLUSTER_SHARE: f64 = 0.8;
 
+/// Pieces apart from the largest cluster that hold at least this share of the
+/// points are another object's **(decision)**: the neighbours' strips seen
+/// held 6% and 10% of a phone's points, while the crumbs a large box's
+/// subsampled far edge breaks into hold well under 1% each (4 to 10 points of
+/// 1,600), and leaving them out cut its footprint 5 mm short.
+pub const FOOTPRINT_MIN_PIECE_SHARE: f64 = 0.02;
+
+/// The indices of `clear` (a box's points clear of the table) that are the
+/// box's own: every point but the sizeable pieces apart from the largest
+/// cluster ([`FOOTPRINT_MIN_PIECE_SHARE`]), where that cluster holds
+/// [`FOOTPRINT_MIN_CLUSTER_SHARE`] of them; otherwise all.
+fn footprint_body(clear: &[Point3<f64>]) -> Vec<usize> {
+    let clusters = connected_clusters(clear, FOOTPRINT_LINK_M);
+    let n = clear.len() as f64;
+    if clusters.first().is_none_or(|largest| (largest.len() as f64) < FOOTPRINT_MIN_CLUSTER_SHARE * n) {
+        return (0..clear.len()).collect();
+    }
+    let mut own: Vec<usize> = clusters.into_iter().enumerate().filter(|(k, c)| *k == 0 || (c.len() as f64) < FOOTPRINT_MIN_PIECE_SHARE * n).flat_map(|(_, c)| c).collect();
+    own.sort_unstable();
+    own
+}
+
 /// A box standing on one of its faces, rebuilt on its footprint: its yaw and
 /// horizontal edges from the smallest rectangle holding its upper points
 /// ([`trimmed_min_area_rectangle`]), its top from the points and its bottom on
-/// the table. The points are first cut to the largest cluster of those
-/// [`FOOTPRINT_CLEARANCE_M`] clear of the table, linked at [`FOOTPRINT_LINK_M`],
-/// where it holds [`FOOTPRINT_MIN_CLUSTER_SHARE`] of them: a neighbour's strip
-/// in the segmentation is not the object.
+/// the table. The points [`FOOTPRINT_CLEARANCE_M`] clear of the table are
+/// first linked into clusters at [`FOOTPRINT_LINK_M`], and sizeable pieces apart
+/// from the largest are left out ([`footprint_body`]): a neighbour's strip in
+/// the segmentation is not the object.
 fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &OrientedBox3, table: &TablePlane) -> Option<OrientedBox3> {
     let m = frame.matrix();
     let g = m.column(1).into_owned();
@@ -471,14 +493,11 @@ fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &Oriented
         return None;
     }
     let (local, _) = on_the_table(points, frame, table)?;
-    // The object's own points: the largest cluster clear of the table, where it holds most of them.
     let clear: Vec<Point3<f64>> = local.iter().filter(|q| q.z >= FOOTPRINT_CLEARANCE_M).map(|q| Point3::from(*q)).collect();
-    let cluster = largest_cluster(&clear, FOOTPRINT_LINK_M);
-    let body: Vec<Vector3<f64>> = if cluster.len() as f64 >= FOOTPRINT_MIN_CLUSTER_SHARE * clear.len() as f64 {
-        cluster.into_iter().map(|i| clear[i].coords).collect()
-    } else {
-        clear.iter().map(|p| p.coords).collect()
-    };
+    let body: Vec<Vector3<f64>> = footprint_body(&clear).into_iter().map(|i| clear[i].coords).collect();
+    if body.len() < MIN_FIT_POINTS {
+        return None;
+    }
     let top = percentile(body.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
     let upper: Vec<(f64, f64)> = body.iter().filter(|q| q.z >= FOOTPRINT_HEIGHT_FRACTION * top).map(|q| (q.x, q.y)).collect();
     if upper.len() < MIN_FIT_POINTS {
@@ -1016,6 +1035,15 @@ mod tests {
         assert!((done.size[across_axis] / 0.076 - 1.0).abs() < 0.025, "{:?}", done.size);
         assert!((done.size[vertical] - 0.009).abs() < 1e-3, "{:?}", done.size);
         assert!((done.center - centre).norm() < 1e-3, "{:?}", done.center);
+    }
+
+    #[test]
+    fn a_box_whose_points_all_lie_on_the_table_is_kept() {
+        // A 2 mm card: no point is clear of the table, so there is no footprint to fit.
+        let size = Vector3::new(0.1, 0.002, 0.06);
+        let (centre, _, points) = seen_flat_box(0.0, size);
+        let seen = OrientedBox3 { center: centre, size, rotation: Rotation3::identity() };
+        assert_eq!(refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table())), seen);
     }
 
     #[test]
