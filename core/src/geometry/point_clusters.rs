@@ -9,12 +9,12 @@
 //! longer than the camera's spacing between neighbouring points on a surface.
 //!
 //! The neighbours within the link come from a k-d tree ([`kiddo`], already
-//! RCV's for its normals), and the links are joined with a small union-find
-//! (path halving, union by size), written here: no crate on the machine's
-//! list offers single-linkage clusters over a k-d tree.
+//! RCV's for its normals), and the links are joined with `petgraph`'s
+//! union-find.
 
 use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::Point3;
+use petgraph::unionfind::UnionFind;
 
 /// The clusters of `points` linked at `link_m`, as indices into `points`:
 /// the largest first (of two as large, the one holding the earlier point),
@@ -25,58 +25,24 @@ pub fn connected_clusters(points: &[Point3<f64>], link_m: f64) -> Vec<Vec<usize>
     }
     let coordinates: Vec<[f64; 3]> = points.iter().map(|p| [p.x, p.y, p.z]).collect();
     let tree: ImmutableKdTree<f64, 3> = ImmutableKdTree::new_from_slice(&coordinates);
-    let mut sets = DisjointSets::new(points.len());
+    let mut sets = UnionFind::<usize>::new(points.len());
     for (i, q) in coordinates.iter().enumerate() {
         for neighbour in tree.within_unsorted::<SquaredEuclidean>(q, link_m * link_m) {
             sets.union(i, neighbour.item as usize);
         }
     }
     // Clusters in the order of their first point, then the largest first (a stable sort keeps that order among equals).
-    let mut slot_of_root = vec![usize::MAX; points.len()];
+    let mut slot_of_label = vec![usize::MAX; points.len()];
     let mut clusters: Vec<Vec<usize>> = Vec::new();
-    for i in 0..points.len() {
-        let root = sets.root(i);
-        if slot_of_root[root] == usize::MAX {
-            slot_of_root[root] = clusters.len();
+    for (i, label) in sets.into_labeling().into_iter().enumerate() {
+        if slot_of_label[label] == usize::MAX {
+            slot_of_label[label] = clusters.len();
             clusters.push(Vec::new());
         }
-        clusters[slot_of_root[root]].push(i);
+        clusters[slot_of_label[label]].push(i);
     }
     clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
     clusters
-}
-
-/// Union-find over `0..n`.
-struct DisjointSets {
-    parent: Vec<usize>,
-    /// The size of the set a root heads (meaningless for non-roots).
-    size: Vec<usize>,
-}
-
-impl DisjointSets {
-    fn new(n: usize) -> DisjointSets {
-        DisjointSets { parent: (0..n).collect(), size: vec![1; n] }
-    }
-
-    fn root(&mut self, mut i: usize) -> usize {
-        while self.parent[i] != i {
-            self.parent[i] = self.parent[self.parent[i]];
-            i = self.parent[i];
-        }
-        i
-    }
-
-    fn union(&mut self, a: usize, b: usize) {
-        let (mut a, mut b) = (self.root(a), self.root(b));
-        if a == b {
-            return;
-        }
-        if self.size[a] < self.size[b] {
-            std::mem::swap(&mut a, &mut b);
-        }
-        self.parent[b] = a;
-        self.size[a] += self.size[b];
-    }
 }
 
 #[cfg(test)]
