@@ -492,8 +492,8 @@ fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &Oriented
     if most_vertical < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return None;
     }
-    let (local, _) = on_the_table(points, frame, table)?;
-    let clear: Vec<Point3<f64>> = local.iter().filter(|q| q.z >= FOOTPRINT_CLEARANCE_M).map(|q| Point3::from(*q)).collect();
+    let clear: Vec<Point3<f64>> =
+        points.iter().map(|p| table_coords(p, frame, table)).filter(|q| q.z >= FOOTPRINT_CLEARANCE_M).map(Point3::from).collect();
     let body: Vec<Vector3<f64>> = footprint_body(&clear).into_iter().map(|i| clear[i].coords).collect();
     if body.len() < MIN_FIT_POINTS {
         return None;
@@ -846,6 +846,12 @@ mod tests {
     use super::*;
     use nalgebra::Unit;
 
+    /// The axis of `bbox` most nearly along `direction`.
+    fn axis_along(bbox: &OrientedBox3, direction: &Vector3<f64>) -> usize {
+        let m = bbox.rotation.matrix();
+        (0..3).max_by(|a, b| m.column(*a).dot(direction).abs().total_cmp(&m.column(*b).dot(direction).abs())).expect("three axes")
+    }
+
     /// Table at camera y = 0.5, level camera (gravity +y).
     fn table() -> TablePlane {
         TablePlane { point: Point3::new(0.0, 0.5, 0.0), up: Unit::new_normalize(-Vector3::y()) }
@@ -992,9 +998,9 @@ mod tests {
             let done = refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table()));
             // Its long edge is the axis nearest the phone's length.
             let m = done.rotation.matrix();
-            let k = (0..3).max_by(|a, b| m.column(*a).dot(&long).abs().total_cmp(&m.column(*b).dot(&long).abs())).expect("three axes");
+            let k = axis_along(&done, &long);
             assert!(m.column(k).dot(&long).abs() > 0.5f64.to_radians().cos(), "yaw {yaw_deg}: {:?}", m.column(k));
-            let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("three axes");
+            let vertical = axis_along(&done, &Vector3::y());
             let across = 3 - k - vertical;
             // The sides' points lie on the edges, so the edges come out up to 2% long.
             assert!((done.size[k] / 0.15 - 1.0).abs() < 0.025, "yaw {yaw_deg}: {:?}", done.size);
@@ -1027,9 +1033,8 @@ mod tests {
         let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[long, Vector3::y(), long.cross(&Vector3::y())]));
         let seen = OrientedBox3 { center: centre + across * 0.024 - Vector3::y() * 0.004, size: Vector3::new(0.155, 0.016, 0.126), rotation };
         let done = refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table()));
-        let m = done.rotation.matrix();
-        let k = (0..3).max_by(|a, b| m.column(*a).dot(&long).abs().total_cmp(&m.column(*b).dot(&long).abs())).expect("three axes");
-        let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("three axes");
+        let k = axis_along(&done, &long);
+        let vertical = axis_along(&done, &Vector3::y());
         let across_axis = 3 - k - vertical;
         assert!((done.size[k] / 0.15 - 1.0).abs() < 0.025, "{:?}", done.size);
         assert!((done.size[across_axis] / 0.076 - 1.0).abs() < 0.025, "{:?}", done.size);
@@ -1056,7 +1061,7 @@ mod tests {
         points.extend(second);
         let seen = OrientedBox3 { center: centre + Vector3::new(0.0, 0.0, 0.043), size: Vector3::new(0.155, 0.012, 0.165), rotation: Rotation3::identity() };
         let done = refine_box_with_points(&seen, ShapeFamily::Box, &points, &Vector3::y(), Some(&table()));
-        let across = (0..3).max_by(|a, b| done.rotation.matrix().column(*a).z.abs().total_cmp(&done.rotation.matrix().column(*b).z.abs())).expect("three axes");
+        let across = axis_along(&done, &Vector3::z());
         assert!((done.size[across] / 0.162 - 1.0).abs() < 0.025, "{:?}", done.size);
     }
 

@@ -46,6 +46,7 @@
 
 use std::collections::HashMap;
 
+use kiddo::{ImmutableKdTree, SquaredEuclidean};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use parry3d::shape::{Ball, Cuboid, Cylinder, Shape};
 
@@ -339,12 +340,12 @@ impl CollisionWorld {
     ) -> CollisionWorld {
         let grown = OrientedBox3 { size: target_box.size.add_scalar(2.0 * SEEN_TARGET_MARGIN_M), ..*target_box };
         let reach = target_box.size.norm() / 2.0 + SEEN_SURFACE_REACH_M;
-        let own = PointCells::new(target_points, SEEN_TARGET_POINT_RADIUS_M);
-        let kept: Vec<Point3<f64>> = seen
-            .iter()
-            .filter(|p| (*p - target_box.center).norm() <= reach && !grown.contains(p) && !own.near(p))
-            .copied()
-            .collect();
+        let coordinates: Vec<[f64; 3]> = target_points.iter().map(|p| [p.x, p.y, p.z]).collect();
+        let own: Option<ImmutableKdTree<f64, 3>> = (!coordinates.is_empty()).then(|| ImmutableKdTree::new_from_slice(&coordinates));
+        let radius_squared = SEEN_TARGET_POINT_RADIUS_M * SEEN_TARGET_POINT_RADIUS_M;
+        let near_own = |p: &Point3<f64>| own.as_ref().is_some_and(|tree| tree.nearest_one::<SquaredEuclidean>(&[p.x, p.y, p.z]).distance <= radius_squared);
+        let kept: Vec<Point3<f64>> =
+            seen.iter().filter(|p| (*p - target_box.center).norm() <= reach && !grown.contains(p) && !near_own(p)).copied().collect();
         self.seen_surface = PointCells::new(&kept, SEEN_CELL_M);
         self
     }
@@ -438,14 +439,14 @@ impl CollisionWorld {
     }
 }
 
-/// Points hashed into cubic cells `cell` wide: for "is any of them within
-/// `cell` of this point" and "how many lie in this box".
+/// Points hashed into cubic cells `cell` wide, for "how many lie in this
+/// oriented box" (a range query `kiddo`'s trees do not offer).
 #[derive(Debug, Clone)]
 struct PointCells {
     cell: f64,
     cells: HashMap<(i64, i64, i64), Vec<Point3<f64>>>,
     len: usize,
-    /// The points' bounding box grown by a cell: nothing outside is near.
+    /// The points' bounding box grown by a cell: a box outside it holds none.
     lower: Point3<f64>,
     upper: Point3<f64>,
 }
@@ -474,23 +475,6 @@ impl PointCells {
     fn key(&self, p: &Point3<f64>) -> (i64, i64, i64) {
         let k = |v: f64| (v / self.cell).floor() as i64;
         (k(p.x), k(p.y), k(p.z))
-    }
-
-    /// Whether a point lies within one cell's width of `p`.
-    fn near(&self, p: &Point3<f64>) -> bool {
-        if (0..3).any(|i| p[i] < self.lower[i] || p[i] > self.upper[i]) {
-            return false;
-        }
-        let (x, y, z) = self.key(p);
-        let r2 = self.cell * self.cell;
-        (-1..=1).any(|dx| {
-            (-1..=1).any(|dy| {
-                (-1..=1).any(|dz| {
-                    let key = (x + dx, y + dy, z + dz);
-                    self.cells.get(&key).is_some_and(|ps| ps.iter().any(|q| (q - p).norm_squared() <= r2))
-                })
-            })
-        })
     }
 
     /// How many points lie inside the box with half extents `half` at

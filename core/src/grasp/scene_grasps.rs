@@ -855,10 +855,12 @@ impl<R: Reachability> GoalGrasp<R> {
     }
 }
 
-/// Whether two contexts put the scene in the same place (gravity, table,
-/// base transform, viewpoint); the seen points are not compared.
+/// Whether two contexts put the scene in the same place: every field but
+/// the seen points, which are not compared.
 fn same_place(a: &SceneContext, b: &SceneContext) -> bool {
-    a.gravity == b.gravity && a.table == b.table && a.base_from_scene == b.base_from_scene && a.viewpoint == b.viewpoint
+    // Spelled out, so that a new field has to be placed on one side or the other.
+    let SceneContext { gravity, table, base_from_scene, viewpoint, seen_surface: _ } = a;
+    *gravity == b.gravity && *table == b.table && *base_from_scene == b.base_from_scene && *viewpoint == b.viewpoint
 }
 
 /// The result with the best top grasp, or the first error when none has one.
