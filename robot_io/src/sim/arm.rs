@@ -284,6 +284,33 @@ pub fn straight_path_joints(
     Ok(samples)
 }
 
+/// Solves straight TCP moves through `legs`, one after the other, from `start_pose` at
+/// `start_joints`, each as [`straight_path_joints`] solves it. Returns the joint positions at
+/// the end of the last leg (`start_joints` when there are no legs).
+///
+/// A pick is one such chain (pre-grasp, grasp, lift): checking it whole before anything moves
+/// keeps the arm from closing on an object it then cannot lift.
+///
+/// # Errors
+/// The first leg's [`ArmError::Unreachable`], with that leg's number.
+pub fn straight_legs_joints(
+    kinematics: &XArm7Kinematics,
+    start_pose: &Isometry3<f64>,
+    start_joints: &JointPositions,
+    legs: &[Isometry3<f64>],
+) -> Result<JointPositions, ArmError> {
+    let (mut pose, mut joints) = (*start_pose, *start_joints);
+    for (k, leg) in legs.iter().enumerate() {
+        let samples = straight_path_joints(kinematics, &pose, &joints, leg).map_err(|e| match e {
+            ArmError::Unreachable(why) if legs.len() > 1 => ArmError::Unreachable(format!("leg {} of {}: {why}", k + 1, legs.len())),
+            other => other,
+        })?;
+        pose = *leg;
+        joints = samples.last().copied().unwrap_or(joints);
+    }
+    Ok(joints)
+}
+
 /// Why the IK of a path sample failed, naming a joint held at its limit.
 fn path_failure(kinematics: &XArm7Kinematics, attempt: &IkAttempt, s: f64) -> ArmError {
     let limits = kinematics.joint_limits();
@@ -1041,6 +1068,33 @@ mod tests {
             .set(arm.motion_end_time().expect("end"))
             .expect("clock");
         assert_pose_close(&arm.tool_pose().expect("pose"), &target, 1e-4, 1e-3);
+    }
+
+    #[test]
+    fn a_chain_of_straight_moves_is_checked_whole_before_the_arm_moves() {
+        let clock = SimClock::new();
+        let mut arm = SimArm::new(clock.clone());
+        let home = arm.home_pose();
+        let above = offset_target(&arm, Vector3::new(0.05, 0.05, -0.05), 0.0);
+        let lower = offset_target(&arm, Vector3::new(0.05, 0.05, -0.15), 0.0);
+        // Followable: the chain ends at the joints the arm itself reaches by the same two moves.
+        let end = straight_legs_joints(arm.kinematics(), &home, &HOME_JOINTS, &[above, lower]).expect("followable");
+        for leg in [above, lower] {
+            arm.move_to(&leg, &MotionLimits::DEFAULT_HANDOVER).expect("move");
+            clock.set(arm.motion_end_time().expect("end")).expect("clock");
+        }
+        let reached = arm.joint_positions().expect("joints");
+        assert!((0..JOINT_COUNT).all(|i| (reached[i] - end[i]).abs() < 1e-9), "{reached:?} vs {end:?}");
+        // The low target near the base (see the test above) as the second of three legs: the whole
+        // chain is refused, naming that leg, though its first leg alone is fine.
+        let near_base = Isometry3::from_parts(Translation3::new(0.1, 0.0, 0.05), home.rotation);
+        match straight_legs_joints(arm.kinematics(), &home, &HOME_JOINTS, &[above, near_base, above]) {
+            Err(ArmError::Unreachable(reason)) => assert!(reason.starts_with("leg 2 of 3: the straight path"), "{reason}"),
+            other => panic!("expected leg 2 to be refused, got {other:?}"),
+        }
+        assert!(straight_legs_joints(arm.kinematics(), &home, &HOME_JOINTS, &[above]).is_ok());
+        // No legs: where it started.
+        assert_eq!(straight_legs_joints(arm.kinematics(), &home, &HOME_JOINTS, &[]).expect("nothing to do"), HOME_JOINTS);
     }
 
     #[test]

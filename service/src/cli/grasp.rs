@@ -21,7 +21,7 @@ use crate::robot::perception::{Perception, SimPerception, detection_points, seen
 use handover_core::{BoxRecord, CameraIntrinsics, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use robot_io::arm::{Arm, Gripper, MotionLimits};
-use robot_io::sim::arm::HOME_JOINTS;
+use robot_io::sim::arm::{HOME_JOINTS, straight_legs_joints};
 use robot_io::sim::cell::SimCell;
 use robot_io::sim::collision::ObjectShape;
 use robot_io::sim::kinematics::XArm7Kinematics;
@@ -643,7 +643,7 @@ fn one_trial(
             }
         }
         result.attempts = attempt;
-        match attempt_grasp(&cell, &mut arm, &mut gripper, &planned.grasps, &base_from_camera, &mut tried, &target, scene.table.height)? {
+        match attempt_grasp(&cell, &mut arm, &mut gripper, &planned.grasps, &base_from_camera, &mut tried, &target, scene.table.height, kinematics)? {
             GraspAttempt::Held { score } => {
                 result.score = result.score.or(Some(score));
                 result.success = true;
@@ -697,6 +697,7 @@ fn attempt_grasp(
     tried: &mut Vec<Isometry3<f64>>,
     target: &robot_io::sim::scene::SceneObject,
     table_z: f64,
+    kinematics: &XArm7Kinematics,
 ) -> anyhow::Result<GraspAttempt> {
     let limits = MotionLimits { max_speed_m_s: 0.25, max_acceleration_m_s2: 0.5, max_angular_speed_rad_s: 1.5 };
     let is_tried = |pose: &Isometry3<f64>| {
@@ -709,6 +710,14 @@ fn attempt_grasp(
             continue;
         }
         let pre_in_base = base_from_camera * g.pre_grasp_tool_pose(&XARM_GRIPPER, PRE_GRASP_M);
+        let lift = Isometry3::from_parts((grasp_in_base.translation.vector + Vector3::new(0.0, 0.0, LIFT_M)).into(), grasp_in_base.rotation);
+        // The whole pick (to the pre-grasp, down to the grasp, up with the object) is checked
+        // before anything moves, as the task worker does: a grasp the arm could close on but not
+        // lift is passed over.
+        let (now, joints) = (arm.tool_pose()?, arm.joint_positions()?);
+        if straight_legs_joints(kinematics, &now, &joints, &[pre_in_base, grasp_in_base, lift]).is_err() {
+            continue;
+        }
         if arm.move_to(&pre_in_base, &limits).is_err() {
             continue;
         }
@@ -722,7 +731,6 @@ fn attempt_grasp(
         tried.push(grasp_in_base);
         gripper.close_to(0.0)?;
         cell.settle();
-        let lift = Isometry3::from_parts((grasp_in_base.translation.vector + Vector3::new(0.0, 0.0, LIFT_M)).into(), grasp_in_base.rotation);
         if let Err(e) = arm.move_to(&lift, &limits) {
             return Ok(GraspAttempt::Executed { score: g.score, failure: format!("lift refused: {e}"), retry: false });
         }

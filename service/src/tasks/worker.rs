@@ -386,8 +386,10 @@ impl Worker {
             if platform.is_some_and(|xy| !self.can_carry_to_platform(xy, &raised(&grasp_in_base, LIFT_M))) {
                 continue;
             }
-            // The approach from where the arm is now, or from the rest position if only that works.
-            let Some(approach) = self.approach_route(&pre_in_base) else { continue };
+            // The approach from where the arm is now, or from the rest position if only that works,
+            // then down to the grasp and up with the item: the whole pick, checked before anything moves.
+            let lift = raised(&grasp_in_base, LIFT_M);
+            let Some(approach) = self.approach_route(&pre_in_base, &[grasp_in_base, lift]) else { continue };
             tried += 1;
             if tried > 1 {
                 self.say(task.id, "retry", "That grasp did not hold; trying the next best one.")?;
@@ -402,7 +404,6 @@ impl Worker {
                 return Ok(Err(e));
             }
             let holding = self.gripper_close()?;
-            let lift = raised(&grasp_in_base, LIFT_M);
             if let Err(e) = self.move_to(&lift, &slow, "lifting the item") {
                 return Ok(Err(e));
             }
@@ -519,17 +520,7 @@ impl Worker {
     /// Whether the arm's kinematics can follow the straight legs `legs` one after the other, from
     /// `from` at joint positions `joints` (each leg solved as the arm solves it, before it moves).
     fn follows(&self, from: &Isometry3<f64>, joints: &robot_io::arm::JointPositions, legs: &[Isometry3<f64>]) -> bool {
-        let (mut pose, mut q) = (*from, *joints);
-        for leg in legs {
-            match robot_io::sim::arm::straight_path_joints(&self.kinematics, &pose, &q, leg) {
-                Ok(samples) => {
-                    pose = *leg;
-                    q = samples.last().copied().unwrap_or(q);
-                }
-                Err(_) => return false,
-            }
-        }
-        true
+        robot_io::sim::arm::straight_legs_joints(&self.kinematics, from, joints, legs).is_ok()
     }
 
     /// Whether a grasp lifted to `lift` can be carried to the platform at `platform` (x, y; directly
@@ -541,12 +532,16 @@ impl Worker {
         self.carry_legs(lift, &over).iter().any(|legs| self.follows(lift, &joints, legs))
     }
 
-    /// The straight moves to the pre-grasp pose `pre` that the arm's kinematics can follow: directly
-    /// from where the arm is, or through the rest position; `None` when neither works.
-    fn approach_route(&self, pre: &Isometry3<f64>) -> Option<Vec<Isometry3<f64>>> {
+    /// The straight moves to the pre-grasp pose `pre` that the arm's kinematics can follow, and
+    /// then the moves `then` (the pick): directly from where the arm is, or through the rest
+    /// position; `None` when neither works. Returns the moves up to `pre`.
+    fn approach_route(&self, pre: &Isometry3<f64>, then: &[Isometry3<f64>]) -> Option<Vec<Isometry3<f64>>> {
         let (Ok(now), Ok(joints)) = (self.station.arm.tool_pose(), self.station.arm.joint_positions()) else { return Some(vec![*pre]) };
         let home = self.station.geometry.home;
-        [vec![*pre], vec![home, *pre]].into_iter().find(|legs| self.follows(&now, &joints, legs))
+        [vec![*pre], vec![home, *pre]].into_iter().find(|legs| {
+            let whole: Vec<Isometry3<f64>> = legs.iter().chain(then).copied().collect();
+            self.follows(&now, &joints, &whole)
+        })
     }
 
     /// The routes considered for carrying the held item from `from` to `to`: the direct line, then
