@@ -66,12 +66,19 @@
 //!   round section from its points (`fit_lying_round`).
 //! - **Cylinder** lying on the table (a bottle on its side): the same, with
 //!   the box's own yaw.
-//! - **Curved** lying on the table (cucumber, banana) with its box turned
-//!   about its length: turned back level (`level_lying_fruit`).
+//! - **Curved** lying on the table (cucumber, banana): its box turned back
+//!   level where it is turned about its length, then laid over the fruit's
+//!   plan from its points (`level_lying_fruit`, `fit_fruit_plan`).
+//!
+//! A box's and a lying fruit's plan leave out a separate piece of their
+//! points where it is a sizeable part beside a cluster that stands for the
+//! object, or where another detection's box holds most of it
+//! ([`refine_box_among`]): a neighbour's strip in the segmentation is not
+//! the object.
 //!
 //! Other families are returned unchanged.
 
-use nalgebra::{Matrix3, Point3, Rotation3, Vector3};
+use nalgebra::{Matrix3, Point3, Rotation3, Vector2, Vector3};
 
 use crate::geometry::point_clusters::connected_clusters;
 use crate::oriented_box::OrientedBox3;
@@ -107,13 +114,28 @@ pub const RIM_PLAUSIBLE_RATIO: f64 = 2.0;
 
 /// The box refined from `points` (same frame as `bbox`, the camera's: the
 /// camera at its origin) for `family`, with `gravity` the "down" direction
-/// and `table` the plane the object rests on.
+/// and `table` the plane the object rests on; no other detection's box is
+/// known ([`refine_box_among`]).
 pub fn refine_box_with_points(
     bbox: &OrientedBox3,
     family: ShapeFamily,
     points: &[Point3<f64>],
     gravity: &Vector3<f64>,
     table: Option<&TablePlane>,
+) -> OrientedBox3 {
+    refine_box_among(bbox, family, points, gravity, table, &[])
+}
+
+/// [`refine_box_with_points`] with the boxes of the scene's other detections
+/// (same frame): a separate piece of `points` mostly inside one of them is
+/// that detection's, and is left out of a footprint ([`footprint_body`]).
+pub fn refine_box_among(
+    bbox: &OrientedBox3,
+    family: ShapeFamily,
+    points: &[Point3<f64>],
+    gravity: &Vector3<f64>,
+    table: Option<&TablePlane>,
+    neighbours: &[OrientedBox3],
 ) -> OrientedBox3 {
     let (Some(g), Some(table)) = (gravity.try_normalize(1e-12), table) else { return *bbox };
     // Only points near the box: segmentation leftovers are not the object.
@@ -129,9 +151,9 @@ pub fn refine_box_with_points(
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
         ShapeFamily::Cylinder if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body),
         ShapeFamily::Cylinder => fit_lying_round(&near, bbox, &g, table, LyingYaw::Box),
-        ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table),
+        ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table, neighbours),
         ShapeFamily::Tool => fit_lying_round(&near, bbox, &g, table, LyingYaw::Points),
-        ShapeFamily::Curved => level_lying_fruit(&near, bbox, &g, table),
+        ShapeFamily::Curved => level_lying_fruit(&near, bbox, &g, table, neighbours),
         _ => None,
     };
     fitted.unwrap_or(*bbox)
@@ -296,20 +318,22 @@ pub const LYING_TOLERANCE_DEG: f64 = 20.0;
 pub const LEVEL_SECTION_TOLERANCE_DEG: f64 = 10.0;
 
 /// A curved fruit lying on the table (its box's longest edge within
-/// [`LYING_TOLERANCE_DEG`] of level) whose box is turned about that edge
-/// (its more vertical section edge more than [`LEVEL_SECTION_TOLERANCE_DEG`]
-/// off vertical, or the longer of the two), the box turned back so that
-/// one side is level and one vertical: the height its points' top
-/// ([`TOP_PERCENTILE`]) over the table, the level width the larger of the
-/// box's two other edges and that height, the bottom on the table. A cucumber's section is
-/// nearly round, and RCV's box of it can come turned by any angle about its
-/// length (45 degrees seen, the thickness axis then half way to level): the
-/// curved generator closes across the thickness from its face, so every
-/// grasp's lower finger then went into the table. `None` where the box
-/// does not lie or is level already, or the top is implausible for its
-/// section. A level box is kept as it is: grown onto the table, a fruit's
-/// box moved its grasps (see `scene_objects` in the service).
-fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane) -> Option<OrientedBox3> {
+/// [`LYING_TOLERANCE_DEG`] of level), its box made level and laid over the
+/// fruit's own points ([`fit_fruit_plan`]). A box turned about that edge (its
+/// more vertical section edge more than [`LEVEL_SECTION_TOLERANCE_DEG`] off
+/// vertical, or the longer of the two) is first turned back so that one side
+/// is level and one vertical: the height its points' top ([`TOP_PERCENTILE`])
+/// over the table, the level width the larger of the box's two other edges
+/// and that height, the bottom on the table. A cucumber's section is nearly
+/// round, and RCV's box of it can come turned by any angle about its length
+/// (45 degrees seen, the thickness axis then half way to level): the curved
+/// generator closes across the thickness from its face, so every grasp's
+/// lower finger then went into the table. `None` where the box does not lie,
+/// or is level already and its points give no plan, or the top is
+/// implausible for its section. A level box keeps its height and centre
+/// height: grown onto the table, a fruit's box moved its grasps (see
+/// `scene_objects` in the service).
+fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane, neighbours: &[OrientedBox3]) -> Option<OrientedBox3> {
     let m = bbox.rotation.matrix();
     let longest = bbox.size.imax();
     let axis = m.column(longest).into_owned();
@@ -321,7 +345,7 @@ fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f6
         if m.column(a).dot(g).abs() >= m.column(b).dot(g).abs() { [a, b] } else { [b, a] }
     };
     if m.column(upper).dot(g).abs() >= LEVEL_SECTION_TOLERANCE_DEG.to_radians().cos() && bbox.size[upper] <= bbox.size[level] {
-        return None;
+        return fit_fruit_plan(points, bbox, upper, g, table, neighbours);
     }
     let along = (axis - g * axis.dot(g)).try_normalize(1e-9)?;
     let frame = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[along, *g, along.cross(g)]));
@@ -333,7 +357,77 @@ fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f6
     let start = table_coords(&bbox.center, &frame, table);
     let center = from_table_coords(&Vector3::new(start.x, start.y, top / 2.0), &frame, table);
     // At least as wide as high, so that the aligned frame's thickness axis is the vertical one.
-    Some(OrientedBox3 { center, size: Vector3::new(bbox.size[longest], top, wider.max(top)), rotation: frame })
+    let levelled = OrientedBox3 { center, size: Vector3::new(bbox.size[longest], top, wider.max(top)), rotation: frame };
+    Some(fit_fruit_plan(points, &levelled, 1, g, table, neighbours).unwrap_or(levelled))
+}
+
+/// A level box of a fruit lying on the table (`vertical`: the index of its
+/// vertical edge) laid over the fruit's plan **(decision, beyond the
+/// thesis)**: its yaw, length, width and centre over the table from the
+/// smallest rectangle holding the points [`FOOTPRINT_CLEARANCE_M`] clear of
+/// the table ([`trimmed_min_area_rectangle`]), a neighbour's sizeable pieces
+/// left out ([`footprint_body`]); its height and the height of its centre as
+/// they were. The fruit's whole top is in view, and a round section's widest
+/// line at mid-height on the near flank; the far flank under the silhouette is
+/// added back for a round section as high as the box. RCV's
+/// box of a banana came 133-146 mm wide for bananas 70-77 mm wide, its centre
+/// 33-41 mm off, from a neighbour's strip in its points (a phone's end, a
+/// medicine box's side) which the symmetric completion then doubled; the ridge
+/// the curved generator fits then ran off the fruit, and every planned grasp
+/// slipped. `None` for too few points, or a plan whose length is implausible
+/// for the box ([`PLAUSIBLE_RATIO`]).
+fn fit_fruit_plan(
+    points: &[Point3<f64>],
+    level_box: &OrientedBox3,
+    vertical: usize,
+    g: &Vector3<f64>,
+    table: &TablePlane,
+    neighbours: &[OrientedBox3],
+) -> Option<OrientedBox3> {
+    let m = level_box.rotation.matrix();
+    let longest = (0..3).filter(|&i| i != vertical).max_by(|&a, &b| level_box.size[a].total_cmp(&level_box.size[b]))?;
+    let axis = m.column(longest).into_owned();
+    let along = (axis - g * axis.dot(g)).try_normalize(1e-9)?;
+    let frame = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[along, *g, along.cross(g)]));
+    let (clear, claimed) = clear_of_the_table(points, &frame, table, neighbours);
+    let body: Vec<(f64, f64)> = footprint_body(&clear, &claimed).into_iter().map(|i| (clear[i].x, clear[i].y)).collect();
+    if body.len() < MIN_FIT_POINTS {
+        return None;
+    }
+    let rectangle = trimmed_min_area_rectangle(&body)?;
+    let (length, width, turn) = if rectangle.length_along >= rectangle.length_across {
+        (rectangle.length_along, rectangle.length_across, rectangle.angle)
+    } else {
+        (rectangle.length_across, rectangle.length_along, rectangle.angle + std::f64::consts::FRAC_PI_2)
+    };
+    if !plausible(length / 2.0, level_box.size[longest] / 2.0, PLAUSIBLE_RATIO) {
+        return None;
+    }
+    let height = level_box.size[vertical];
+    let (sin, cos) = turn.sin_cos();
+    let (along_2d, across_2d) = (Vector2::new(cos, sin), Vector2::new(-sin, cos));
+    let centre = Vector2::new(rectangle.center.0, rectangle.center.1);
+    // The far flank under the silhouette: for a round section of radius r seen from a camera (at
+    // the origin) whose ray descends at elevation e, the outline's far side lies r sin(e) past the
+    // axis, r (1 - sin e) short of the flank. The plan grows by that away from the camera.
+    let camera = table_coords(&Point3::origin(), &frame, table);
+    let r = height / 2.0;
+    let from_camera = centre - camera.xy();
+    let away = from_camera.try_normalize(1e-9).unwrap_or_else(Vector2::zeros);
+    let hidden = r * (1.0 - (camera.z - r).atan2(from_camera.norm()).sin().clamp(0.0, 1.0));
+    let grow_along = hidden * away.dot(&along_2d).abs();
+    let grow_across = hidden * away.dot(&across_2d).abs();
+    // At least as wide as high, so that the aligned frame's thickness axis stays the vertical one: a
+    // straight fruit's plan grows to that from its near edge too.
+    let width_grown = (width + grow_across).max(height);
+    let away_sign = |axis: &Vector2<f64>| if away.dot(axis) >= 0.0 { 1.0 } else { -1.0 };
+    let centre = centre
+        + along_2d * (away_sign(&along_2d) * grow_along / 2.0)
+        + across_2d * (away_sign(&across_2d) * (width_grown - width) / 2.0);
+    let yawed = along * cos + frame.matrix().column(2) * sin;
+    let rotation = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[yawed, *g, yawed.cross(g)]));
+    let center = from_table_coords(&Vector3::new(centre.x, centre.y, table.height(&level_box.center)), &frame, table);
+    Some(OrientedBox3 { center, size: Vector3::new(length + grow_along, height, width_grown), rotation })
 }
 
 /// Where [`fit_lying_round`] takes a lying object's yaw from.
@@ -463,17 +557,50 @@ pub const FOOTPRINT_MIN_CLUSTER_SHARE: f64 = 0.8;
 /// 1,600), and leaving them out cut its footprint 5 mm short.
 pub const FOOTPRINT_MIN_PIECE_SHARE: f64 = 0.02;
 
+/// A separate piece of a box's points of which at least this share lies in
+/// another detection's box is that detection's **(decision)**, whatever the
+/// largest cluster's share: a banana's points held a phone's end (27% of
+/// them) and a medicine box's side (21%), which the cluster rule alone keeps.
+pub const CLAIMED_PIECE_SHARE: f64 = 0.5;
+/// Another detection's box claims the points within this distance of it,
+/// metres: its edges' depth noise.
+pub const CLAIM_MARGIN_M: f64 = 0.003;
+
+/// `points` in table coordinates ([`table_coords`] in `frame`) where they are
+/// [`FOOTPRINT_CLEARANCE_M`] clear of the table, and for each whether one of
+/// the `neighbours`' boxes (grown by [`CLAIM_MARGIN_M`]) holds it.
+fn clear_of_the_table(
+    points: &[Point3<f64>],
+    frame: &Rotation3<f64>,
+    table: &TablePlane,
+    neighbours: &[OrientedBox3],
+) -> (Vec<Point3<f64>>, Vec<bool>) {
+    let grown: Vec<OrientedBox3> = neighbours.iter().map(|b| OrientedBox3 { size: b.size.add_scalar(2.0 * CLAIM_MARGIN_M), ..*b }).collect();
+    points
+        .iter()
+        .filter_map(|p| {
+            let q = table_coords(p, frame, table);
+            (q.z >= FOOTPRINT_CLEARANCE_M).then(|| (Point3::from(q), grown.iter().any(|b| b.contains(p))))
+        })
+        .unzip()
+}
+
 /// The indices of `clear` (a box's points clear of the table) that are the
 /// box's own: every point but the sizeable pieces apart from the largest
-/// cluster ([`FOOTPRINT_MIN_PIECE_SHARE`]), where that cluster holds
-/// [`FOOTPRINT_MIN_CLUSTER_SHARE`] of them; otherwise all.
-fn footprint_body(clear: &[Point3<f64>]) -> Vec<usize> {
+/// cluster ([`FOOTPRINT_MIN_PIECE_SHARE`]) where that cluster holds
+/// [`FOOTPRINT_MIN_CLUSTER_SHARE`] of them, or where another detection's box
+/// holds [`CLAIMED_PIECE_SHARE`] of the piece (`claimed`, per point).
+fn footprint_body(clear: &[Point3<f64>], claimed: &[bool]) -> Vec<usize> {
     let clusters = connected_clusters(clear, FOOTPRINT_LINK_M);
     let n = clear.len() as f64;
-    if clusters.first().is_none_or(|largest| (largest.len() as f64) < FOOTPRINT_MIN_CLUSTER_SHARE * n) {
-        return (0..clear.len()).collect();
-    }
-    let mut own: Vec<usize> = clusters.into_iter().enumerate().filter(|(k, c)| *k == 0 || (c.len() as f64) < FOOTPRINT_MIN_PIECE_SHARE * n).flat_map(|(_, c)| c).collect();
+    let largest_stands = clusters.first().is_some_and(|largest| (largest.len() as f64) >= FOOTPRINT_MIN_CLUSTER_SHARE * n);
+    let claimed_piece = |piece: &[usize]| piece.iter().filter(|&&i| claimed[i]).count() as f64 >= CLAIMED_PIECE_SHARE * piece.len() as f64;
+    let mut own: Vec<usize> = clusters
+        .into_iter()
+        .enumerate()
+        .filter(|(k, piece)| *k == 0 || (piece.len() as f64) < FOOTPRINT_MIN_PIECE_SHARE * n || !(largest_stands || claimed_piece(piece)))
+        .flat_map(|(_, piece)| piece)
+        .collect();
     own.sort_unstable();
     own
 }
@@ -485,16 +612,21 @@ fn footprint_body(clear: &[Point3<f64>]) -> Vec<usize> {
 /// first linked into clusters at [`FOOTPRINT_LINK_M`], and sizeable pieces apart
 /// from the largest are left out ([`footprint_body`]): a neighbour's strip in
 /// the segmentation is not the object.
-fn fit_footprint(points: &[Point3<f64>], frame: &Rotation3<f64>, bbox: &OrientedBox3, table: &TablePlane) -> Option<OrientedBox3> {
+fn fit_footprint(
+    points: &[Point3<f64>],
+    frame: &Rotation3<f64>,
+    bbox: &OrientedBox3,
+    table: &TablePlane,
+    neighbours: &[OrientedBox3],
+) -> Option<OrientedBox3> {
     let m = frame.matrix();
     let g = m.column(1).into_owned();
     let most_vertical = (0..3).map(|i| bbox.rotation.matrix().column(i).dot(&g).abs()).fold(0.0, f64::max);
     if most_vertical < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return None;
     }
-    let clear: Vec<Point3<f64>> =
-        points.iter().map(|p| table_coords(p, frame, table)).filter(|q| q.z >= FOOTPRINT_CLEARANCE_M).map(Point3::from).collect();
-    let body: Vec<Vector3<f64>> = footprint_body(&clear).into_iter().map(|i| clear[i].coords).collect();
+    let (clear, claimed) = clear_of_the_table(points, frame, table, neighbours);
+    let body: Vec<Vector3<f64>> = footprint_body(&clear, &claimed).into_iter().map(|i| clear[i].coords).collect();
     if body.len() < MIN_FIT_POINTS {
         return None;
     }
@@ -1371,17 +1503,88 @@ mod tests {
         let vertical = (0..3).max_by(|a, b| m.column(*a).y.abs().total_cmp(&m.column(*b).y.abs())).expect("an axis");
         assert!(m.column(vertical).y.abs() > 1.0 - 1e-9, "one side vertical: {m}");
         assert!((done.size[vertical] - 2.0 * radius).abs() < 1e-3, "its height the cucumber's: {:?}", done.size);
-        assert!((m.column(done.size.imax()).x.abs() - 1.0).abs() < 1e-9 && (done.size.max() - 0.18).abs() < 1e-12, "its length kept");
+        assert!(m.column(done.size.imax()).x.abs() > 1.0 - 1e-4 && (done.size.max() - 0.18).abs() < 0.004, "its length the cucumber's: {:?}", done.size);
         assert!((done.center - axis_centre).norm() < 1e-3, "resting on the table about the axis: {:?}", done.center);
         // The curved generator's thickness axis is then the vertical one: its grasps come from above.
         let frame = align_object_frame(&done, ShapeFamily::Curved, &Vector3::y_axis()).expect("a frame");
         assert!((frame.scene_from_object.rotation * Vector3::y()).y > 1.0 - 1e-9);
 
-        // A box already level with its thinner side vertical is left as it was; so is a cucumber standing on its end.
+        // A box already level with its thinner side vertical keeps its yaw, length, height and centre
+        // height, and is laid over the cucumber: the far flank is out of view, so the plan's width
+        // is the box's height, grown away from the camera from the near flank.
         let level = OrientedBox3 { size: Vector3::new(0.18, 0.046, 0.05), rotation: Rotation3::identity(), ..seen };
-        assert_eq!(refine_box_with_points(&level, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table())), level);
+        let done = refine_box_with_points(&level, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table()));
+        assert!((done.rotation.matrix().column(0).x.abs() - 1.0).abs() < 1e-6 && (done.rotation.matrix().column(1).y.abs() - 1.0).abs() < 1e-12);
+        assert!((done.size - Vector3::new(0.18, 0.046, 0.046)).abs().max() < 0.004, "{:?}", done.size);
+        assert!((done.center.y - level.center.y).abs() < 1e-12, "its centre's height kept");
+        assert!((done.center - axis_centre).norm() < 0.002, "over the cucumber: {:?}", done.center);
         let standing = OrientedBox3 { size: Vector3::new(0.05, 0.18, 0.05), rotation: Rotation3::identity(), ..seen };
         assert_eq!(refine_box_with_points(&standing, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table())), standing);
+    }
+
+    #[test]
+    fn a_bananas_box_doubled_by_a_neighbours_strip_is_laid_over_the_banana() {
+        // A banana lying on the table (camera y = 0.5), its axis an arc of radius 0.16 m over 60
+        // degrees (chord 16 cm, sagitta 2.1 cm) bulging towards the camera, its section a circle of
+        // 18 mm radius; the points of the half of its surface facing the camera at the origin.
+        let (bend, radius, half_angle) = (0.16, 0.018, 30f64.to_radians());
+        let arc_centre = Point3::new(0.01, 0.5 - radius, 0.86);
+        let mut points = Vec::new();
+        for i in 0..80 {
+            let a = -half_angle + 2.0 * half_angle * i as f64 / 79.0;
+            let on_axis = arc_centre + Vector3::new(bend * a.sin(), 0.0, -bend * a.cos());
+            let outward = Vector3::new(a.sin(), 0.0, -a.cos());
+            for j in 0..48 {
+                let t = std::f64::consts::TAU * j as f64 / 48.0;
+                let normal = outward * t.cos() + Vector3::new(0.0, t.sin(), 0.0);
+                let p = on_axis + normal * radius;
+                if normal.dot(&(Point3::origin() - p)) > 0.0 && p.y < 0.5 {
+                    points.push(p);
+                }
+            }
+        }
+        let banana = points.len();
+        // A neighbour's strip 1 cm past the banana's far side: a 12 mm high phone's end.
+        let far_z = arc_centre.z - bend * half_angle.cos() + radius;
+        for i in 0..20 {
+            for k in 0..10 {
+                points.push(Point3::new(-0.04 + 0.08 * i as f64 / 19.0, 0.488, far_z + 0.01 + 0.002 * k as f64));
+            }
+        }
+        let strip_share = (points.len() - banana) as f64 / points.len() as f64;
+        assert!(strip_share > FOOTPRINT_MIN_PIECE_SHARE && strip_share < 1.0 - FOOTPRINT_MIN_CLUSTER_SHARE, "a sizeable piece: {strip_share}");
+        // The plan: chord along x, across from the arc's near bulge (at z = 0.86 - 0.16 - 0.018)
+        // to its ends' far side, centred between them.
+        let near = arc_centre.z - bend - radius;
+        let plan_centre_z = (near + far_z) / 2.0;
+        // RCV's box: level, 13 cm wide and 38 mm behind, the strip's and the completion's doing.
+        let seen = OrientedBox3 { center: Point3::new(0.01, 0.5 - radius, plan_centre_z + 0.038), size: Vector3::new(0.17, 0.036, 0.13), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Curved, &points, &Vector3::y(), Some(&table()));
+        let width = far_z - near;
+        // Its far edge is touched only at its two ends and its near edge only at the bulge, so the
+        // trimmed edges fall a few millimetres inside.
+        assert!((done.size.z - width).abs() < 0.006, "as wide as the banana ({width:.3}): {:?}", done.size);
+        assert!((done.size.x - 2.0 * (bend + radius) * half_angle.sin()).abs() < 0.006, "as long: {:?}", done.size);
+        assert!(done.size.y == seen.size.y && done.center.y == seen.center.y, "its height kept");
+        assert!((done.center.z - plan_centre_z).abs() < 0.003 && (done.center.x - 0.01).abs() < 0.002, "over the banana: {:?}", done.center);
+        assert!(done.rotation.matrix().column(0).x.abs() > 0.999, "along its chord");
+
+        // A wider strip, a quarter of the points: the largest cluster no longer stands for the
+        // fruit on its own, and alone it is kept (the box spans the strip); with the phone's own
+        // detection beside it, the phone's box claims the strip and it is left out.
+        let mut wide = points[..banana].to_vec();
+        for i in 0..40 {
+            for k in 0..18 {
+                wide.push(Point3::new(-0.06 + 0.12 * i as f64 / 39.0, 0.488, far_z + 0.01 + 0.002 * k as f64));
+            }
+        }
+        let strip_share = (wide.len() - banana) as f64 / wide.len() as f64;
+        assert!(strip_share > 1.0 - FOOTPRINT_MIN_CLUSTER_SHARE && strip_share < 0.5, "{strip_share}");
+        let alone = refine_box_with_points(&seen, ShapeFamily::Curved, &wide, &Vector3::y(), Some(&table()));
+        assert!(alone.size.z > width + 0.02, "the strip kept: {:?}", alone.size);
+        let phone = OrientedBox3 { center: Point3::new(0.0, 0.494, far_z + 0.05), size: Vector3::new(0.15, 0.012, 0.078), rotation: Rotation3::identity() };
+        let beside = refine_box_among(&seen, ShapeFamily::Curved, &wide, &Vector3::y(), Some(&table()), &[phone]);
+        assert!((beside.size.z - width).abs() < 0.006 && (beside.center.z - plan_centre_z).abs() < 0.003, "the banana's: {beside:?}");
     }
 
     #[test]

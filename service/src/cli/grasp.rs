@@ -11,14 +11,14 @@ use handover_core::grasp::{
     antipodal_object_grasps,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
-use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_with_points, rest_on_table};
+use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table};
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
 use crate::robot::perception::{Perception, SimPerception, detection_points, seen_surface};
-use handover_core::{BoxRecord, CameraIntrinsics, RgbdFrame, ShapeFamily};
+use handover_core::{BoxRecord, CameraIntrinsics, OrientedBox3, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 use robot_io::arm::{Arm, Gripper, MotionLimits};
 use robot_io::sim::arm::{HOME_JOINTS, straight_legs_joints};
@@ -86,8 +86,8 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// segmented points, round objects' boxes completed on the unseen side,
-/// spheres', containers', flat rings', upright and lying cylinders', lying tools' and turned lying fruits' boxes refined
-/// from their points and the table ([`refine_box_with_points`]), boxes rebuilt on their footprint where at
+/// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
+/// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
 /// (where more does, their longer level side taken as at least
 /// [`HIDDEN_SIDE_AT_LEAST_M`]),
@@ -96,7 +96,8 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &SceneContext) -> Vec<SceneObject> {
     detections
         .iter()
-        .map(|d| {
+        .enumerate()
+        .map(|(index, d)| {
             let points = detection_points(frame, d);
             // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points.
             let unrefined = (!d.converged && d.steps == 0)
@@ -114,7 +115,9 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     let refined = if family == ShapeFamily::Box && top_hidden() {
                         lengthen_hidden_side(&symmetric, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
                     } else {
-                        refine_box_with_points(&symmetric, family, &points, &context.gravity, context.table.as_ref())
+                        let neighbours: Vec<OrientedBox3> =
+                            detections.iter().enumerate().filter(|(other, _)| *other != index).map(|(_, o)| o.box_in_camera).collect();
+                        refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &neighbours)
                     };
                     // Curved objects' level boxes are not grown to the table:
                     // their generator fits the points inside the box, and a box
