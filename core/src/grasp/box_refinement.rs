@@ -333,7 +333,13 @@ pub const LEVEL_SECTION_TOLERANCE_DEG: f64 = 10.0;
 /// implausible for its section. A level box keeps its height and centre
 /// height: grown onto the table, a fruit's box moved its grasps (see
 /// `scene_objects` in the service).
-fn level_lying_fruit(points: &[Point3<f64>], bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane, neighbours: &[OrientedBox3]) -> Option<OrientedBox3> {
+fn level_lying_fruit(
+    points: &[Point3<f64>],
+    bbox: &OrientedBox3,
+    g: &Vector3<f64>,
+    table: &TablePlane,
+    neighbours: &[OrientedBox3],
+) -> Option<OrientedBox3> {
     let m = bbox.rotation.matrix();
     let longest = bbox.size.imax();
     let axis = m.column(longest).into_owned();

@@ -10,6 +10,7 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use crate::cli::grasp::raised;
 use robot_io::arm::{Arm, Gripper, MotionLimits};
 use robot_io::sim::cell::SimCell;
 use robot_io::sim::collision::ObjectShape;
@@ -70,10 +71,6 @@ fn top_down(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_rotation_matrix(&rotation))
 }
 
-fn lifted(pose: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.0, dz)), pose.rotation)
-}
-
 /// Tries top-down grasps every 15 degrees of yaw; returns the first that holds and is reachable.
 fn choose_grasp(scene: &Scene, id: u16) -> anyhow::Result<(Isometry3<f64>, f64, f64)> {
     let object = scene.object(id).context("no target in the scene")?;
@@ -111,7 +108,7 @@ fn choose_grasp(scene: &Scene, id: u16) -> anyhow::Result<(Isometry3<f64>, f64, 
                 }
                 continue;
             }
-            if kinematics.inverse(&pose, &home).is_err() || kinematics.inverse(&lifted(&pose, 0.12), &home).is_err() {
+            if kinematics.inverse(&pose, &home).is_err() || kinematics.inverse(&raised(&pose, 0.12), &home).is_err() {
                 reasons.push(format!("{:.0} deg: out of the arm's reach", yaw.to_degrees()));
                 continue;
             }
@@ -154,7 +151,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     };
 
     record("start", &cell, &mut arm)?;
-    go(&mut arm, &lifted(&grasp, 0.10), "the pre-grasp pose")?;
+    go(&mut arm, &raised(&grasp, 0.10), "the pre-grasp pose")?;
     println!("[2/9] above the {} at t = {:.2} s", target.class.name(), cell.clock().now());
     record("pre_grasp", &cell, &mut arm)?;
     go(&mut arm, &grasp, "the grasp pose")?;
@@ -169,7 +166,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
         (None, None) => bail!("no object between the fingers"),
     }
     record("closed", &cell, &mut arm)?;
-    let lift = lifted(&grasp, 0.12);
+    let lift = raised(&grasp, 0.12);
     go(&mut arm, &lift, "the lift pose")?;
     println!("[5/9] lifted at t = {:.2} s", cell.clock().now());
     record("lifted", &cell, &mut arm)?;
@@ -192,7 +189,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     cell.settle();
     println!("[7/9] released at t = {:.2} s", cell.clock().now());
     record("released", &cell, &mut arm)?;
-    go(&mut arm, &lifted(&place, 0.1), "the retreat pose")?;
+    go(&mut arm, &raised(&place, 0.1), "the retreat pose")?;
     let home = cell.arm().home_pose();
     go(&mut arm, &home, "home")?;
     println!("[8/9] back home at t = {:.2} s", cell.clock().now());

@@ -38,6 +38,11 @@ pub const PRE_GRASP_M: f64 = 0.10;
 /// How far the object is lifted to test the grasp, metres.
 pub const LIFT_M: f64 = 0.10;
 
+/// `pose` moved up by `dz` metres (base z).
+pub fn raised(pose: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
+    Isometry3::from_parts((pose.translation.vector + Vector3::new(0.0, 0.0, dz)).into(), pose.rotation)
+}
+
 /// Which grasp planner.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -713,7 +718,7 @@ fn attempt_grasp(
             continue;
         }
         let pre_in_base = base_from_camera * g.pre_grasp_tool_pose(&XARM_GRIPPER, PRE_GRASP_M);
-        let lift = Isometry3::from_parts((grasp_in_base.translation.vector + Vector3::new(0.0, 0.0, LIFT_M)).into(), grasp_in_base.rotation);
+        let lift = raised(&grasp_in_base, LIFT_M);
         // The whole pick (to the pre-grasp, down to the grasp, up with the object) is checked
         // before anything moves, as the task worker does: a grasp the arm could close on but not
         // lift is passed over.

@@ -18,14 +18,14 @@ use handover_core::grasp::{Grasp, GraspRecord, ObjectGrasps};
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::oriented_box::{BoxRecord, OrientedBox3};
 use handover_core::rcv::recursion::{Detection3d, RcvConfig};
-use nalgebra::{Isometry3, Translation3, Vector3};
+use nalgebra::{Isometry3, Translation3};
 use robot_io::arm::MotionLimits;
 use robot_io::sim::kinematics::XArm7Kinematics;
 
 use super::control::{Interrupt, TaskControl};
 use super::direct_delivery::{DirectOutcome, deliver_to_hand};
 use super::events::EventHub;
-use crate::cli::grasp::{GraspMethod, LIFT_M, PRE_GRASP_M, draw_grasp, grasp_opening, plan, scene_context, scene_objects, seeing};
+use crate::cli::grasp::{GraspMethod, LIFT_M, PRE_GRASP_M, draw_grasp, grasp_opening, plan, raised, scene_context, scene_objects, seeing};
 use crate::domain::{HandoverMode, PathChoice};
 use crate::robot::{MotionError, Perceived, RobotStation, RobotStatus, RobotView};
 use crate::store::Store;
@@ -383,12 +383,12 @@ impl Worker {
             if self.kinematics.inverse(&pre_in_base, &robot_io::sim::arm::HOME_JOINTS).is_err() {
                 continue;
             }
-            if platform.is_some_and(|xy| !self.can_carry_to_platform(xy, &raised(&grasp_in_base, LIFT_M))) {
+            let lift = raised(&grasp_in_base, LIFT_M);
+            if platform.is_some_and(|xy| !self.can_carry_to_platform(xy, &lift)) {
                 continue;
             }
             // The approach from where the arm is now, or from the rest position if only that works,
             // then down to the grasp and up with the item: the whole pick, checked before anything moves.
-            let lift = raised(&grasp_in_base, LIFT_M);
             let Some(approach) = self.approach_route(&pre_in_base, &[grasp_in_base, lift]) else { continue };
             tried += 1;
             if tried > 1 {
@@ -870,11 +870,6 @@ impl Worker {
 /// The box in the base frame.
 fn box_in_base(b: &OrientedBox3, base_from_camera: &Isometry3<f64>) -> OrientedBox3 {
     OrientedBox3 { center: base_from_camera * b.center, size: b.size, rotation: base_from_camera.rotation.to_rotation_matrix() * b.rotation }
-}
-
-/// `pose` moved up by `dz` metres (base z).
-pub fn raised(pose: &Isometry3<f64>, dz: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::from(pose.translation.vector + Vector3::new(0.0, 0.0, dz)), pose.rotation)
 }
 
 /// Where the carry to the platform at `platform` (x, y) ends: above it at `held`'s height, with
