@@ -16,11 +16,16 @@ fn grasp_writes_scored_grasps_with_tool_poses_and_explains_an_absent_target() {
     let grasps = json["grasps"].as_array().expect("grasps");
     assert!(!grasps.is_empty());
     let scores: Vec<f64> = grasps.iter().map(|g| g["score"].as_f64().expect("score")).collect();
-    // Best first; scores within SCORE_RESOLUTION count as equal and keep the generator's order.
+    // Best first: those clearing the neighbours, then the others, each by score (scores within
+    // SCORE_RESOLUTION count as equal and keep the generator's order), so the scores rise at most once.
     let tie = handover_core::grasp::scene_grasps::SCORE_RESOLUTION;
-    assert!(scores.windows(2).all(|w| w[0] >= w[1] - tie), "best first: {scores:?}");
+    assert!(scores.windows(2).filter(|w| w[0] < w[1] - tie).count() <= 1, "best first: {scores:?}");
     for g in grasps {
-        assert!(g["width"].as_f64().expect("width") <= 0.085 + 1e-9);
+        let width = g["width"].as_f64().expect("width");
+        assert!(width <= 0.085 + 1e-9);
+        // The fingers open wider than the grasp, at most to the stroke.
+        let opening = g["opening_m"].as_f64().expect("opening");
+        assert!(opening >= width.min(0.085) - 1e-12 && opening <= 0.085 + 1e-12, "{width} {opening}");
         assert_eq!(g["rotation"].as_array().expect("rows").len(), 3);
         assert_eq!(g["base_from_tool"][3][3], 1.0);
     }

@@ -16,7 +16,9 @@
 //! elongated fruit's surface does not face the fingers and it slips, so for
 //! a box whose horizontal edges differ by more than [`ELONGATED_RATIO`] the
 //! approaches lie in the two vertical planes through its horizontal axes,
-//! where X x gravity runs along the other axis. Alg. 2 takes the
+//! where X x gravity runs along the other axis; a long one's (more than
+//! [`LONG_FRUIT_RATIO`]) grasps closing along its length are the planner's
+//! last resort. Alg. 2 takes the
 //! object frame's y as gravity; here gravity is used directly, so the box's
 //! axis order does not matter. An approach parallel to gravity (straight down
 //! or up) has no X x gravity; it closes along the narrower horizontal axis
@@ -86,6 +88,26 @@ fn horizontal_axes(gravity: &Vector3<f64>) -> [usize; 2] {
 fn elongated(h: &Vector3<f64>, gravity: &Vector3<f64>) -> bool {
     let [a, b] = horizontal_axes(gravity);
     h[a].max(h[b]) > ELONGATED_RATIO * h[a].min(h[b])
+}
+
+/// Horizontal half axes differing by more than this ratio make a fruit long
+/// **(decision)**: a lemon lying down (the simulator's: 1.3-1.4 times as
+/// long as wide). Closed end to end, the fingers meet a long fruit's pointed
+/// ends, whose surface faces them at 30-37 degrees, past the friction cone,
+/// and it slips; the planner takes those grasps only where none closing
+/// across the length is left ([`super::scene_grasps::object_grasps`]).
+pub const LONG_FRUIT_RATIO: f64 = 1.2;
+
+/// The unit object axis along a long fruit's length (its horizontal edges
+/// differing by more than [`LONG_FRUIT_RATIO`]), or `None`.
+pub fn long_axis(h: &Vector3<f64>, gravity: &Vector3<f64>) -> Option<Vector3<f64>> {
+    let [a, b] = horizontal_axes(gravity);
+    let (long, short) = if h[a] >= h[b] { (a, b) } else { (b, a) };
+    (h[long] > LONG_FRUIT_RATIO * h[short]).then(|| {
+        let mut e = Vector3::zeros();
+        e[long] = 1.0;
+        e
+    })
 }
 
 /// The unit object axis along the box's narrower horizontal edge.
@@ -190,10 +212,10 @@ mod tests {
         assert!(grasps.windows(2).all(|w| height(&w[0]) >= height(&w[1]) - 1e-12), "ordered by height");
     }
 
-    #[test]
-    fn an_elongated_fruit_is_grasped_on_its_ellipsoid_and_closed_along_its_axes() {
-        // A lemon lying along x: half axes 4.2 cm, 2.8 cm up, 2.8 cm across.
-        let h = Vector3::new(0.042, 0.028, 0.028);
+    /// Grasps of a fruit with half axes `h` (y up), counted by whether they
+    /// close along x (its length) or along z (across it); each is checked
+    /// to lie on the ellipsoid, point at its centre and close along an axis.
+    fn closings_of_a_lying_fruit(h: Vector3<f64>) -> (usize, usize) {
         let f = ObjectFrame { family: ShapeFamily::Sphere, scene_from_object: Isometry3::identity(), half_extents: h };
         let input = GeneratorInput {
             frame: &f,
@@ -213,16 +235,36 @@ mod tests {
             assert!(g.approach().y >= 0.0, "never from below");
             let c = g.closing();
             if c.x.abs() > 1.0 - 1e-12 {
-                // Across the fruit's length: 8.4 cm.
-                assert!((g.width - 0.084).abs() < 1e-12);
+                assert!((g.width - 2.0 * h.x).abs() < 1e-12);
                 along_length += 1;
             } else {
                 assert!(c.z.abs() > 1.0 - 1e-12, "along an axis: {c}");
-                assert!((g.width - 0.056).abs() < 1e-12);
+                assert!((g.width - 2.0 * h.z).abs() < 1e-12);
                 across_length += 1;
             }
         }
-        // From the ends (and straight down) the fingers close across the fruit; from its sides, along it.
-        assert!(across_length >= 150 && along_length > 0, "{across_length} {along_length}");
+        (along_length, across_length)
+    }
+
+    #[test]
+    fn an_elongated_fruit_is_grasped_on_its_ellipsoid_and_closed_along_its_axes() {
+        // An apple 7.6 cm long and 6.6 cm across (1.15: elongated, not long).
+        // From its ends (and straight down) the fingers close across the fruit; from its sides, along it.
+        let (along, across) = closings_of_a_lying_fruit(Vector3::new(0.038, 0.033, 0.033));
+        assert!(across >= 150 && along > 0, "{across} {along}");
+    }
+
+    #[test]
+    fn a_long_fruit_has_its_length_along_one_level_axis() {
+        // A lemon lying along x: half axes 4.2 cm, 2.8 cm up, 2.8 cm across (1.5);
+        // the apple above (1.15) is not long; the axis order does not matter.
+        let down = Vector3::y();
+        assert_eq!(long_axis(&Vector3::new(0.042, 0.028, 0.028), &down), Some(Vector3::x()));
+        assert_eq!(long_axis(&Vector3::new(0.028, 0.028, 0.042), &down), Some(Vector3::z()));
+        assert_eq!(long_axis(&Vector3::new(0.038, 0.033, 0.033), &down), None);
+        // Standing on its end it is long upwards, not along a level axis.
+        assert_eq!(long_axis(&Vector3::new(0.028, 0.042, 0.028), &down), None);
+        let (along, across) = closings_of_a_lying_fruit(Vector3::new(0.042, 0.028, 0.028));
+        assert!(along > 0 && across >= 150, "{along} {across}");
     }
 }

@@ -32,6 +32,10 @@ pub struct Grasp {
     pub score: f64,
     /// Index of the object in the detections the grasp was computed for.
     pub object: usize,
+    /// How much wider than `width` the fingers open before closing, metres;
+    /// `None` takes the planner's [`super::CollisionConfig::opening_margin_m`]
+    /// (see [`super::CollisionConfig::opening_of`]).
+    pub opening_margin_m: Option<f64>,
 }
 
 impl Grasp {
@@ -58,6 +62,7 @@ impl Grasp {
             depth,
             score: 0.0,
             object: 0,
+            opening_margin_m: None,
         })
     }
 
@@ -178,6 +183,7 @@ impl TryFrom<GraspRecord> for Grasp {
             depth: r.depth,
             score: r.score,
             object: r.object,
+            opening_margin_m: None,
         })
     }
 }

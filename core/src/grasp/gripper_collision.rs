@@ -134,6 +134,12 @@ impl CollisionConfig {
     pub fn opening_for(&self, width_m: f64) -> f64 {
         (width_m + self.opening_margin_m).min(self.gripper.stroke_m)
     }
+
+    /// The opening the fingers take for `grasp`: its width plus its own
+    /// opening margin where it has one, else [`Self::opening_for`].
+    pub fn opening_of(&self, grasp: &Grasp) -> f64 {
+        (grasp.width + grasp.opening_margin_m.unwrap_or(self.opening_margin_m)).min(self.gripper.stroke_m)
+    }
 }
 
 /// A part of the gripper.
@@ -371,6 +377,25 @@ impl CollisionWorld {
         Ok(())
     }
 
+    /// Whether every part of `grasp`, grown by `margin_m` on every side over
+    /// its whole sweep, stays clear of the other objects' boxes and of the
+    /// seen surface (fewer than [`MIN_SEEN_POINTS_IN_PART`] of its points).
+    /// The table and the target are not asked: a grasp that passes
+    /// [`CollisionWorld::check`] already clears them, and its fingers must
+    /// come close to the target.
+    pub fn clears_neighbours_by(&self, grasp: &Grasp, margin_m: f64) -> bool {
+        self.swept_parts(grasp).iter().all(|(_, scene_from_part, half)| {
+            let half = half.add_scalar(margin_m.max(0.0));
+            let center = Point3::from(scene_from_part.translation.vector);
+            let (part, pose, radius) = (Cuboid::new(half.cast::<f32>()), scene_from_part.cast::<f32>(), half.norm());
+            let hits_a_box = self.obstacles.iter().filter(|o| matches!(o.obstacle, Obstacle::Object(_))).any(|o| {
+                (o.center - center).norm() <= o.radius + radius
+                    && parry3d::query::intersection_test(&pose, &part, &o.scene_from_shape, o.primitive.shape()).unwrap_or(true)
+            });
+            !hits_a_box && self.seen_surface.count_in_box(scene_from_part, &half, MIN_SEEN_POINTS_IN_PART) < MIN_SEEN_POINTS_IN_PART
+        })
+    }
+
     /// The settings the world checks with.
     pub fn config(&self) -> &CollisionConfig {
         &self.config
@@ -392,7 +417,7 @@ impl CollisionWorld {
     fn swept_parts(&self, grasp: &Grasp) -> [(GripperPart, Isometry3<f64>, Vector3<f64>); 3] {
         let gripper = &self.config.gripper;
         let scene_from_tool = grasp.tool_pose(gripper);
-        let [neg, pos] = gripper.finger_boxes_in_tool(self.config.opening_for(grasp.width));
+        let [neg, pos] = gripper.finger_boxes_in_tool(self.config.opening_of(grasp));
         [
             (GripperPart::NegativeFinger, neg),
             (GripperPart::PositiveFinger, pos),
@@ -656,6 +681,32 @@ mod tests {
         // Out of the gripper's reach: dropped.
         let far: Vec<Point3<f64>> = in_path.iter().map(|p| p + Vector3::new(0.5, 0.0, 0.0)).collect();
         assert_eq!(world().with_seen_surface(&far, &cube(0.0), &[]).seen_surface_len(), 0);
+    }
+
+    #[test]
+    fn clearance_from_neighbours_counts_their_boxes_and_seen_points_with_the_grasps_own_opening() {
+        // The top grasp's +x finger, opened to 7 cm, comes down over x in [0.035, 0.045]
+        // (shrunk by the 0.5 mm tolerance); a neighbour's box starts at x = 0.052.
+        let neighbour = OrientedBox3 { center: Point3::new(0.072, 0.47, 0.8), size: Vector3::new(0.04, 0.06, 0.06), ..cube(0.0) };
+        let world = CollisionWorld::new(CollisionConfig::default(), Some(table()), [(1, &neighbour)], target_shape());
+        assert_eq!(world.check(&top_grasp()), Ok(()), "clear by 7.5 mm");
+        assert!(world.clears_neighbours_by(&top_grasp(), 0.004));
+        assert!(!world.clears_neighbours_by(&top_grasp(), 0.01));
+        // Opened only its width (no margin) the finger's outer face is at 0.0395: 12.5 mm clear.
+        let narrow = Grasp { opening_margin_m: Some(0.0), ..top_grasp() };
+        assert!((world.config().opening_of(&narrow) - 0.06).abs() < 1e-12);
+        assert!(world.clears_neighbours_by(&narrow, 0.01));
+        // The same with the neighbour as seen points and no box: its near face, every 2 mm.
+        let face: Vec<Point3<f64>> =
+            (0..10).flat_map(|i| (0..10).map(move |j| Point3::new(0.052, 0.44 + 0.003 * f64::from(i), 0.785 + 0.003 * f64::from(j)))).collect();
+        let seeing = CollisionWorld::new(CollisionConfig::default(), Some(table()), [], target_shape()).with_seen_surface(&face, &cube(0.0), &[]);
+        assert_eq!(seeing.check_seen_surface(&top_grasp()), Ok(()));
+        assert!(seeing.clears_neighbours_by(&top_grasp(), 0.004));
+        assert!(!seeing.clears_neighbours_by(&top_grasp(), 0.01));
+        assert!(seeing.clears_neighbours_by(&narrow, 0.01));
+        // The table and the target are not neighbours: the finger over the table's edge still clears them.
+        let alone = CollisionWorld::new(CollisionConfig::default(), Some(table()), [], target_shape());
+        assert!(alone.clears_neighbours_by(&top_grasp(), 0.05));
     }
 
     #[test]

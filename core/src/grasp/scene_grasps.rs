@@ -38,7 +38,12 @@
 //! [`RejectionCounts`] says how many of each. Where the context carries the
 //! camera's points ([`SceneContext::seen_surface`]), the grasps that pass
 //! everything else are also checked against those that are not the target's,
-//! best first, before their reachability.
+//! best first, before their reachability. Grasps whose gripper clears the
+//! neighbours' boxes and those points by a margin come before the ones that
+//! pass closer, with the fingers opened less where that is what clears them
+//! ([`GoalGraspConfig::neighbour_clearance_m`]): a neighbour's box from one
+//! view can stop short of it. A long fruit's grasps closing along its length
+//! are kept only where none across it is ([`family_sphere::LONG_FRUIT_RATIO`]).
 //!
 //! # Bad input
 //!
@@ -68,6 +73,12 @@ use super::{
     GeneratorInput, Grasp, ObjectFrame, SamplingDensity, family_box, family_container, family_curved, family_cylinder,
     family_ring, family_sphere, family_tool,
 };
+
+/// Default [`GoalGraspConfig::neighbour_clearance_m`], metres.
+pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
+
+/// Default [`GoalGraspConfig::near_neighbour_opening_margin_m`], metres.
+pub const DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M: f64 = 0.01;
 
 /// Default IoU at or above which a detection is the same object as a cached one.
 pub const DEFAULT_SCENE_CHANGE_IOU: f64 = 0.75;
@@ -181,6 +192,20 @@ pub struct GoalGraspConfig {
     /// bottles) it can drop every candidate although the real fingers fit.
     /// Grasps that pass Eq. 6.4 always come first. Needs `check_collisions`.
     pub near_neighbour_fallback: bool,
+    /// Grasps whose gripper clears every other object's box and the seen
+    /// surface by this much ([`CollisionWorld::clears_neighbours_by`]) come
+    /// before those that pass closer, each group best scored first, metres
+    /// **(decision, beyond the thesis)**; 0 keeps the score order alone.
+    /// A neighbour's box comes from one view and can stop short of the
+    /// object (a cucumber's tapered tip, a mug's hidden handle, the far end
+    /// of a half-hidden screwdriver).
+    pub neighbour_clearance_m: f64,
+    /// A grasp that does not clear its neighbours so with the fingers opened
+    /// [`CollisionConfig::opening_margin_m`] wider than it, but does with
+    /// them opened only this much wider, is taken with that opening
+    /// ([`Grasp::opening_margin_m`]) among the clear ones, metres
+    /// **(decision)**.
+    pub near_neighbour_opening_margin_m: f64,
 }
 
 impl Default for GoalGraspConfig {
@@ -194,6 +219,8 @@ impl Default for GoalGraspConfig {
             max_grasps: None,
             scene_change_iou: DEFAULT_SCENE_CHANGE_IOU,
             near_neighbour_fallback: true,
+            neighbour_clearance_m: DEFAULT_NEIGHBOUR_CLEARANCE_M,
+            near_neighbour_opening_margin_m: DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M,
         }
     }
 }
@@ -298,7 +325,9 @@ pub struct ObjectGrasps {
     pub class: String,
     /// Its shape family (`None` for the point-level baseline).
     pub family: Option<ShapeFamily>,
-    /// The grasps (scene frame), sorted by score, best first (scores within
+    /// The grasps (scene frame), best first: those that clear the other
+    /// objects by [`GoalGraspConfig::neighbour_clearance_m`] before those
+    /// that do not, each group sorted by score (scores within
     /// [`SCORE_RESOLUTION`] count as equal); never empty.
     pub grasps: Vec<Grasp>,
     /// What each stage dropped.
@@ -478,16 +507,21 @@ pub fn object_grasps(
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_confidence(object.score).map_err(fail)?;
     let (frame, candidates) = generate_candidates(object, &gravity, context.table.as_ref(), context.viewpoint.as_ref(), config).map_err(fail)?;
-    filter_and_score(
-        objects,
-        index,
-        candidates,
-        Some(frame.family),
-        TargetShape::for_frame(&frame),
-        context,
-        config,
-        reach,
-    )
+    let run = |candidates: Vec<Grasp>| {
+        filter_and_score(objects, index, candidates, Some(frame.family), TargetShape::for_frame(&frame), context, config, reach)
+    };
+    // A long fruit's grasps closing along its length only where none across it is kept.
+    let length = (frame.family == ShapeFamily::Sphere)
+        .then(|| family_sphere::long_axis(&frame.half_extents, &frame.direction_in_object(&gravity).into_inner()))
+        .flatten()
+        .map(|axis| frame.scene_from_object.rotation * axis);
+    if let Some(length) = length {
+        let across: Vec<Grasp> = candidates.iter().filter(|g| g.closing().dot(&length).abs() < 0.5).copied().collect();
+        if let Ok(found) = run(across) {
+            return Ok(found);
+        }
+    }
+    run(candidates)
 }
 
 /// Alg. 4 for the whole scene: [`object_grasps`] for every object, in order.
@@ -600,7 +634,8 @@ pub(crate) fn filter_and_score(
 /// generators put the rim's far side first, [`super::family_container::far_side_first`]).
 pub const SCORE_RESOLUTION: f64 = 1e-9;
 
-/// The scored grasps sorted best first and kept where the gripper sweeps
+/// The scored grasps sorted best first (those clearing the neighbours by
+/// [`GoalGraspConfig::neighbour_clearance_m`] first, [`with_neighbour_clearance`]) and kept where the gripper sweeps
 /// through none of the `world`'s seen points and the arm reaches both
 /// the pre-grasp and the grasp, at most [`GoalGraspConfig::max_grasps`] of
 /// them; the rejected ones are counted. The seen points and inverse
@@ -617,6 +652,17 @@ fn reachable_best_first(
     // A stable sort on scores rounded to SCORE_RESOLUTION: equal grasps keep their generator's order.
     let rounded = |g: &Grasp| (g.score / SCORE_RESOLUTION).round();
     scored.sort_by(|a, b| rounded(b).total_cmp(&rounded(a)));
+    if let Some(world) = world.filter(|_| config.neighbour_clearance_m > 0.0) {
+        let (mut clear, mut close) = (Vec::with_capacity(scored.len()), Vec::new());
+        for grasp in scored {
+            match with_neighbour_clearance(&grasp, world, config) {
+                Some(cleared) => clear.push(cleared),
+                None => close.push(grasp),
+            }
+        }
+        clear.append(&mut close);
+        scored = clear;
+    }
     let gripper = &config.collision.gripper;
     let limit = config.max_grasps.unwrap_or(usize::MAX);
     let mut grasps = Vec::with_capacity(scored.len().min(limit));
@@ -637,6 +683,24 @@ fn reachable_best_first(
         }
     }
     grasps
+}
+
+/// `grasp` where its gripper clears the other objects and the seen surface
+/// by [`GoalGraspConfig::neighbour_clearance_m`]; else the same grasp with
+/// the fingers opened only [`GoalGraspConfig::near_neighbour_opening_margin_m`]
+/// wider than it, where that clears them and still passes `world`'s check;
+/// else `None`.
+fn with_neighbour_clearance(grasp: &Grasp, world: &CollisionWorld, config: &GoalGraspConfig) -> Option<Grasp> {
+    let margin = config.neighbour_clearance_m;
+    if world.clears_neighbours_by(grasp, margin) {
+        return Some(*grasp);
+    }
+    let narrow = config.near_neighbour_opening_margin_m;
+    if narrow >= world.config().opening_of(grasp) - grasp.width {
+        return None;
+    }
+    let narrower = Grasp { opening_margin_m: Some(narrow), ..*grasp };
+    (world.clears_neighbours_by(&narrower, margin) && world.check(&narrower).is_ok()).then_some(narrower)
 }
 
 /// A detection whose box holds at least this fraction of the target's seen
@@ -681,7 +745,7 @@ pub fn fit_depth_to_table(grasp: &Grasp, table: &TablePlane, collision: &Collisi
         return *grasp;
     }
     let tool = grasp.tool_pose(gripper);
-    let [neg, pos] = gripper.finger_boxes_in_tool(collision.opening_for(grasp.width));
+    let [neg, pos] = gripper.finger_boxes_in_tool(collision.opening_of(grasp));
     let lowest = [neg, pos, gripper.palm_box_in_tool()]
         .iter()
         .map(|(pose, half)| table.lowest_height_of_box(&(tool * pose), half))
@@ -932,7 +996,8 @@ mod tests {
             resting("tape", 0.45, Vector3::new(0.1, 0.05, 0.1)),
             resting("medicine_box", 0.6, Vector3::new(0.08, 0.05, 0.04)),
         ];
-        let config = GoalGraspConfig::default();
+        // Sorted by score alone (the neighbour clearance reorders them: see below).
+        let config = GoalGraspConfig { neighbour_clearance_m: 0.0, ..GoalGraspConfig::default() };
         let g = validate_gravity(&context().gravity).expect("valid");
         for (i, result) in scene_grasps(&objects, &context(), &config, &AnyPoseReachable).into_iter().enumerate() {
             let found = result.unwrap_or_else(|e| panic!("{e}"));
@@ -991,6 +1056,40 @@ mod tests {
         for grasp in &crowded.grasps {
             // No grasp enters from the +x face next to the wall.
             assert!(grasp.translation.x < 0.03 - 1e-9 || grasp.approach().x > -0.5);
+        }
+    }
+
+    #[test]
+    fn grasps_that_clear_the_neighbours_come_first_opened_less_where_that_clears_them() {
+        // The box of the test above and a book lying 2.5 cm to its right (+x),
+        // 3 cm high (under the palm of a grasp from above); the fingers open 3 cm
+        // wider than the grasp, as in the trials.
+        let target = resting("medicine_box", 0.0, Vector3::new(0.06, 0.05, 0.04));
+        let wall = resting("book", 0.03 + 0.025 + 0.05, Vector3::new(0.1, 0.03, 0.2));
+        let objects = [target, wall];
+        let mut config = GoalGraspConfig::default();
+        config.collision.opening_margin_m = 0.03;
+        let by_score = GoalGraspConfig { neighbour_clearance_m: 0.0, ..config };
+        let plain = object_grasps(&objects, 0, &context(), &by_score, &AnyPoseReachable).expect("graspable");
+        let cleared = object_grasps(&objects, 0, &context(), &config, &AnyPoseReachable).expect("graspable");
+        let table = context().table;
+        let world = CollisionWorld::new(config.collision, table, [(1, &objects[1].bbox)], TargetShape::None);
+        let clears = |g: &Grasp| world.clears_neighbours_by(g, config.neighbour_clearance_m);
+        // By score alone the best grasp's fingers pass within 1 cm of the wall.
+        assert!(!clears(&plain.grasps[0]) && plain.grasps.iter().all(|g| g.opening_margin_m.is_none()));
+        // With the preference, the clear grasps come first, each group by score.
+        assert_eq!(cleared.grasps.len(), plain.grasps.len());
+        let first_close = cleared.grasps.iter().position(|g| !clears(g)).unwrap_or(cleared.grasps.len());
+        assert!(first_close > 0 && cleared.grasps[first_close..].iter().all(|g| !clears(g)));
+        for group in [&cleared.grasps[..first_close], &cleared.grasps[first_close..]] {
+            assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
+        }
+        // Some clear only with the fingers opened 1 cm wider than the grasp, and pass the check so.
+        let narrowed: Vec<&Grasp> = cleared.grasps.iter().filter(|g| g.opening_margin_m.is_some()).collect();
+        assert!(!narrowed.is_empty());
+        for g in narrowed {
+            assert_eq!(g.opening_margin_m, Some(config.near_neighbour_opening_margin_m));
+            assert!(clears(g) && !clears(&Grasp { opening_margin_m: None, ..*g }) && world.check(g).is_ok());
         }
     }
 

@@ -151,9 +151,11 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
 pub const FINGER_OPENING_MARGIN_M: f64 = 0.03;
 
 /// The opening the fingers take before `grasp`: its width plus
-/// [`FINGER_OPENING_MARGIN_M`], at most the stroke.
+/// [`FINGER_OPENING_MARGIN_M`], or plus its own margin where the planner
+/// narrowed it to clear a neighbour ([`Grasp::opening_margin_m`]), at most
+/// the stroke.
 pub fn grasp_opening(grasp: &Grasp) -> f64 {
-    planner_config().collision.opening_for(grasp.width)
+    planner_config().collision.opening_of(grasp)
 }
 
 /// GoalGrasp's settings for the trials and the task worker: the 20 best
@@ -225,6 +227,8 @@ struct GraspWithToolPose {
     #[serde(flatten)]
     grasp: GraspRecord,
     base_from_tool: [[f64; 4]; 4],
+    /// How far the fingers open before closing, metres ([`grasp_opening`]).
+    opening_m: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -279,6 +283,7 @@ pub fn grasp(args: &GraspArgs) -> anyhow::Result<()> {
         .map(|g| GraspWithToolPose {
             grasp: GraspRecord::from(*g),
             base_from_tool: isometry_rows(&(base_from_camera * g.tool_pose(&XARM_GRIPPER))),
+            opening_m: grasp_opening(g),
         })
         .collect();
     let json = GraspOutput {
@@ -376,6 +381,10 @@ pub struct TrialDiagnosis {
     pub first_grasp_in_object: Option<String>,
     /// The detected box (centre, size, axes) in the target's true natural frame.
     pub detected_box_in_object: String,
+    /// Each other object in the scene: its id and class, its true box
+    /// (centre in the target's true natural frame, edges shortest first) and
+    /// the nearest detection's box (its class, centre error and edges), mm.
+    pub neighbours: Vec<String>,
 }
 
 /// One trial's result.
@@ -510,7 +519,51 @@ fn diagnose(
             }
         })
         .collect();
+    let edges = |v: Vector3<f64>| {
+        let [a, b, c] = sorted(v);
+        format!("{:.0} x {:.0} x {:.0}", a * 1e3, b * 1e3, c * 1e3)
+    };
+    let neighbours = scene
+        .objects
+        .iter()
+        .filter(|o| o.id != target.id)
+        .map(|o| {
+            let true_box = o.box_in_base();
+            let nearest = objects
+                .iter()
+                .map(|d| (d, ((base_from_camera * d.bbox.center) - true_box.center).norm()))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .map_or_else(
+                    || "no detection".to_string(),
+                    |(d, error)| {
+                        let m = object_from_camera.rotation.to_rotation_matrix() * d.bbox.rotation;
+                        format!(
+                            "nearest detection {} off by {:.1}, at {}, size {}, axes {} {} {}",
+                            d.class,
+                            error * 1e3,
+                            mm(&(object_from_camera * d.bbox.center)),
+                            mm(&Point3::from(d.bbox.size)),
+                            dir(&m.matrix().column(0).into_owned()),
+                            dir(&m.matrix().column(1).into_owned()),
+                            dir(&m.matrix().column(2).into_owned())
+                        )
+                    },
+                );
+            let t = object_from_base.rotation.to_rotation_matrix() * true_box.rotation;
+            let axes = (0..3).map(|i| dir(&t.matrix().column(i).into_owned())).collect::<Vec<_>>().join(" ");
+            format!(
+                "{} {} at {}, size {}, axes {axes}, {}; {}",
+                o.id,
+                o.class.name(),
+                mm(&(object_from_base * true_box.center)),
+                mm(&Point3::from(true_box.size)),
+                edges(true_box.size),
+                nearest
+            )
+        })
+        .collect();
     Some(TrialDiagnosis {
+        neighbours,
         box_center_error_m: (center - truth.center).norm(),
         detected_size_m: d,
         true_size_m: t,
