@@ -35,6 +35,8 @@
 //! a box is the target detected twice or a box that spans it. When Eq. 6.4
 //! drops every candidate, those it alone dropped are kept if the gripper
 //! collision check clears them ([`GoalGraspConfig::near_neighbour_fallback`]);
+//! when still none is kept, those whose gripper hit another object's box are
+//! retried reaching less deep ([`GoalGraspConfig::shallower_near_neighbours`]);
 //! [`RejectionCounts`] says how many of each. Where the context carries the
 //! camera's points ([`SceneContext::seen_surface`]), the grasps that pass
 //! everything else are also checked against those that are not the target's,
@@ -67,7 +69,7 @@ use crate::shape_family::ShapeFamily;
 
 use super::filters::{FilterConfig, Reachability, Rejection};
 use super::frame_alignment::{align_object_frame, validate_box, validate_gravity};
-use super::gripper_collision::{CollisionConfig, CollisionWorld, Obstacle, TablePlane, TargetShape};
+use super::gripper_collision::{Collision, CollisionConfig, CollisionWorld, Obstacle, TablePlane, TargetShape};
 use super::stability_score::{DEFAULT_ALPHA, stability};
 use super::{
     GeneratorInput, Grasp, ObjectFrame, SamplingDensity, family_box, family_container, family_curved, family_cylinder,
@@ -79,6 +81,11 @@ pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
 
 /// Default [`GoalGraspConfig::near_neighbour_opening_margin_m`], metres.
 pub const DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M: f64 = 0.01;
+
+/// The depths, as fractions of a grasp's own, at which a grasp that hit
+/// another object's box is retried ([`GoalGraspConfig::shallower_near_neighbours`]),
+/// deepest first; no less than [`MIN_DEPTH_FRACTION`], as for the table.
+pub const SHALLOWER_DEPTH_FRACTIONS: [f64; 5] = [0.9, 0.8, 0.7, 0.6, MIN_DEPTH_FRACTION];
 
 /// Default IoU at or above which a detection is the same object as a cached one.
 pub const DEFAULT_SCENE_CHANGE_IOU: f64 = 0.75;
@@ -206,6 +213,13 @@ pub struct GoalGraspConfig {
     /// ([`Grasp::opening_margin_m`]) among the clear ones, metres
     /// **(decision)**.
     pub near_neighbour_opening_margin_m: f64,
+    /// When no grasp is kept otherwise, retry those whose gripper hit another
+    /// object's box reaching only [`SHALLOWER_DEPTH_FRACTIONS`] of their
+    /// depth, and keep the first depth that passes every test
+    /// **(decision, beyond the thesis)**: a fruit beside a remote control
+    /// is closed over the remote's top, and the fingertips, sent down to the
+    /// fruit's widest, come onto it. Needs `check_collisions`.
+    pub shallower_near_neighbours: bool,
 }
 
 impl Default for GoalGraspConfig {
@@ -221,6 +235,7 @@ impl Default for GoalGraspConfig {
             near_neighbour_fallback: true,
             neighbour_clearance_m: DEFAULT_NEIGHBOUR_CLEARANCE_M,
             near_neighbour_opening_margin_m: DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M,
+            shallower_near_neighbours: true,
         }
     }
 }
@@ -260,6 +275,10 @@ pub struct RejectionCounts {
     /// because no grasp passed every filter
     /// ([`GoalGraspConfig::near_neighbour_fallback`]).
     pub kept_near_neighbour: usize,
+    /// Of the kept ones, those whose gripper hit another object's box and
+    /// that clear it reaching less deep: kept only because no other grasp
+    /// was ([`GoalGraspConfig::shallower_near_neighbours`]).
+    pub kept_shallower: usize,
     /// Other detections left out of the obstacles because their boxes hold
     /// the target's own points ([`holds_the_points`]).
     pub neighbours_holding_the_target: usize,
@@ -308,6 +327,9 @@ impl std::fmt::Display for RejectionCounts {
         )?;
         if self.kept_near_neighbour > 0 {
             write!(f, " ({} of them closer to another object than Eq. 6.4 allows, cleared by the collision check)", self.kept_near_neighbour)?;
+        }
+        if self.kept_shallower > 0 {
+            write!(f, " ({} of them reaching less deep to clear another object)", self.kept_shallower)?;
         }
         if self.neighbours_holding_the_target > 0 {
             write!(f, "; {} other detection(s) holding the target's own points left out of the obstacles", self.neighbours_holding_the_target)?;
@@ -589,6 +611,8 @@ pub(crate) fn filter_and_score(
     // collisions only if it is needed.
     let fallback_possible = config.near_neighbour_fallback && world.is_some();
     let mut too_close = Vec::new();
+    // Candidates whose gripper hit another object's box, kept for the shallower fallback.
+    let mut hit_a_neighbour = Vec::new();
     let score = |mut grasp: Grasp| {
         grasp.object = index;
         grasp.score = stability(&grasp, &object.bbox, config.stability_alpha) * object.score;
@@ -605,8 +629,12 @@ pub(crate) fn filter_and_score(
         match verdict {
             Ok(()) => feasible.push(score(grasp)),
             Err(rejection) => {
-                if fallback_possible && matches!(rejection, Rejection::TooClose { .. }) {
-                    too_close.push(grasp);
+                match rejection {
+                    Rejection::TooClose { .. } if fallback_possible => too_close.push(grasp),
+                    Rejection::Collision(Collision { obstacle: Obstacle::Object(_), .. }) if config.shallower_near_neighbours => {
+                        hit_a_neighbour.push(grasp);
+                    }
+                    _ => {}
                 }
                 counts.count(&rejection);
             }
@@ -620,6 +648,17 @@ pub(crate) fn filter_and_score(
         // Counted once, as too close: their reachability does not add to `unreachable`.
         grasps = reachable_best_first(cleared, Some(world), context, config, reach, &mut RejectionCounts::default());
         counts.kept_near_neighbour = grasps.len();
+    }
+    if let Some(world) = world.as_ref().filter(|_| grasps.is_empty()) {
+        let passes = |g: &Grasp| config.filters.check(g, &object.bbox, others.iter().copied(), &gravity).is_ok() && world.check(g).is_ok();
+        let shallower: Vec<Grasp> = hit_a_neighbour
+            .iter()
+            .filter_map(|g| SHALLOWER_DEPTH_FRACTIONS.iter().map(|k| Grasp { depth: g.depth * k, ..*g }).find(|g| passes(g)))
+            .map(score)
+            .collect();
+        // Counted once, as colliding.
+        grasps = reachable_best_first(shallower, Some(world), context, config, reach, &mut RejectionCounts::default());
+        counts.kept_shallower = grasps.len();
     }
     counts.kept = grasps.len();
     if grasps.is_empty() {
@@ -1090,6 +1129,37 @@ mod tests {
         for g in narrowed {
             assert_eq!(g.opening_margin_m, Some(config.near_neighbour_opening_margin_m));
             assert!(clears(g) && !clears(&Grasp { opening_margin_m: None, ..*g }) && world.check(g).is_ok());
+        }
+    }
+
+    #[test]
+    fn grasps_onto_low_neighbours_are_kept_shallower_when_nothing_else_is() {
+        // A 7 cm apple ringed 6 mm off by four 4 cm high boxes: sent down past
+        // its middle (3.5 cm up) the fingertips come onto the boxes, and from
+        // the side the gripper runs into them.
+        let apple = resting("apple", 0.0, Vector3::repeat(0.07));
+        let side = 0.035 + 0.006 + 0.03;
+        let ring = [
+            OrientedBox3 { center: Point3::new(side, TABLE_Y - 0.02, 0.8), size: Vector3::new(0.06, 0.04, 0.2), rotation: Rotation3::identity() },
+            OrientedBox3 { center: Point3::new(-side, TABLE_Y - 0.02, 0.8), size: Vector3::new(0.06, 0.04, 0.2), rotation: Rotation3::identity() },
+            OrientedBox3 { center: Point3::new(0.0, TABLE_Y - 0.02, 0.8 + side), size: Vector3::new(0.2, 0.04, 0.06), rotation: Rotation3::identity() },
+            OrientedBox3 { center: Point3::new(0.0, TABLE_Y - 0.02, 0.8 - side), size: Vector3::new(0.2, 0.04, 0.06), rotation: Rotation3::identity() },
+        ];
+        let objects: Vec<SceneObject> = std::iter::once(apple).chain(ring.iter().map(|b| SceneObject::new("book", 0.9, *b))).collect();
+        let strict = GoalGraspConfig { shallower_near_neighbours: false, ..GoalGraspConfig::default() };
+        let none = object_grasps(&objects, 0, &context(), &strict, &AnyPoseReachable).expect_err("every grasp hits the ring");
+        let InfeasibleReason::AllRejected { counts } = none.reason else { panic!("{none}") };
+        assert!(counts.collision_with_other_object > 0, "{counts}");
+        let config = GoalGraspConfig::default();
+        let kept = object_grasps(&objects, 0, &context(), &config, &AnyPoseReachable).expect("shallower grasps clear the ring");
+        assert!(kept.counts.kept_shallower == kept.grasps.len() && kept.counts.kept == kept.grasps.len(), "{}", kept.counts);
+        assert!(kept.counts.to_string().contains("reaching less deep"), "{}", kept.counts);
+        let world = CollisionWorld::new(config.collision, context().table, ring.iter().enumerate().map(|(i, b)| (i + 1, b)), TargetShape::None);
+        for g in &kept.grasps {
+            assert!(world.check(g).is_ok());
+            // The fingertips stop over the ring's top (4 cm up) and above the apple's bottom half.
+            let tips_height = TABLE_Y - g.fingertip_center().y;
+            assert!(tips_height > 0.04 && tips_height < 0.07, "{tips_height}");
         }
     }
 
