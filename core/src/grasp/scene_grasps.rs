@@ -79,6 +79,11 @@ use super::{
 /// Default [`GoalGraspConfig::neighbour_clearance_m`], metres.
 pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
 
+/// A target more of whose outline than this borders something nearer
+/// ([`SceneObject::hidden_outline`]) keeps the score order: the grasps
+/// clearing the neighbours are not put first ([`GoalGraspConfig::neighbour_clearance_m`]).
+pub const MAX_HIDDEN_OUTLINE_FOR_CLEARANCE: f64 = 0.15;
+
 /// Default [`GoalGraspConfig::near_neighbour_opening_margin_m`], metres.
 pub const DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M: f64 = 0.01;
 
@@ -106,17 +111,26 @@ pub struct SceneObject {
     /// The object's segmented points (may be empty: curved objects then use
     /// the box's mid-line, tools the whole shaft).
     pub points: Vec<Point3<f64>>,
+    /// The share of the object's outline in the image that borders
+    /// something nearer, where known ([`crate::occlusion::occluded_outline_fraction`]).
+    pub hidden_outline: Option<f64>,
 }
 
 impl SceneObject {
     /// An object without points.
     pub fn new(class: impl Into<String>, score: f64, bbox: OrientedBox3) -> SceneObject {
-        SceneObject { class: class.into(), score, bbox, points: Vec::new() }
+        SceneObject { class: class.into(), score, bbox, points: Vec::new(), hidden_outline: None }
     }
 
     /// The same object with its segmented points.
     pub fn with_points(mut self, points: Vec<Point3<f64>>) -> SceneObject {
         self.points = points;
+        self
+    }
+
+    /// The same object with the share of its outline that borders something nearer.
+    pub fn with_hidden_outline(mut self, share: Option<f64>) -> SceneObject {
+        self.hidden_outline = share;
         self
     }
 }
@@ -205,7 +219,9 @@ pub struct GoalGraspConfig {
     /// **(decision, beyond the thesis)**; 0 keeps the score order alone.
     /// A neighbour's box comes from one view and can stop short of the
     /// object (a cucumber's tapered tip, a mug's hidden handle, the far end
-    /// of a half-hidden screwdriver).
+    /// of a half-hidden screwdriver). A target more than
+    /// [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`] of whose outline is hidden keeps
+    /// the score order.
     pub neighbour_clearance_m: f64,
     /// A grasp that does not clear its neighbours so with the fingers opened
     /// [`CollisionConfig::opening_margin_m`] wider than it, but does with
@@ -572,6 +588,9 @@ pub(crate) fn filter_and_score(
     reach: &dyn Reachability,
 ) -> Result<ObjectGrasps, NoFeasibleGrasp> {
     let object = &objects[index];
+    // A target partly hidden has the less certain box: the grasp clearing its occluder goes round its hidden side.
+    let unsure = object.hidden_outline.is_some_and(|share| share > MAX_HIDDEN_OUTLINE_FOR_CLEARANCE);
+    let config = &GoalGraspConfig { neighbour_clearance_m: if unsure { 0.0 } else { config.neighbour_clearance_m }, ..*config };
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_box(&object.bbox).map_err(fail)?;
@@ -1130,6 +1149,13 @@ mod tests {
             assert_eq!(g.opening_margin_m, Some(config.near_neighbour_opening_margin_m));
             assert!(clears(g) && !clears(&Grasp { opening_margin_m: None, ..*g }) && world.check(g).is_ok());
         }
+        // A target whose outline is hidden in part keeps the score order; a little is not enough.
+        let with_outline = |share| {
+            let hidden = [objects[0].clone().with_hidden_outline(Some(share)), objects[1].clone()];
+            object_grasps(&hidden, 0, &context(), &config, &AnyPoseReachable).expect("graspable").grasps
+        };
+        assert_eq!(with_outline(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE + 0.1), plain.grasps);
+        assert_eq!(with_outline(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE - 0.1), cleared.grasps);
     }
 
     #[test]

@@ -90,7 +90,8 @@ pub const MAX_OCCLUDED_OUTLINE: f64 = 0.05;
 pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
-/// segmented points, round objects' boxes completed on the unseen side,
+/// segmented points and the share of their outline that borders something
+/// nearer ([`SceneObject::hidden_outline`]), round objects' boxes completed on the unseen side,
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
@@ -104,19 +105,20 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
         .enumerate()
         .map(|(index, d)| {
             let points = detection_points(frame, d);
+            let hidden_outline = occluded_outline_fraction(&frame.depth_m, &d.pixels);
             // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points.
             let unrefined = (!d.converged && d.steps == 0)
                 .then(|| Unit::try_new(context.gravity, 1e-12))
                 .flatten()
                 .and_then(|down| unrefined_object_box(&points, &Point3::origin(), &down, context.table.as_ref()));
             if let Some(rebuilt) = unrefined {
-                return SceneObject::new(d.class.clone(), d.score, rebuilt).with_points(points);
+                return SceneObject::new(d.class.clone(), d.score, rebuilt).with_points(points).with_hidden_outline(hidden_outline);
             }
             let completed = ShapeFamily::of_class(&d.class)
                 .map(|family| {
                     let symmetric = complete_symmetric_box(&d.box_in_camera, family, &Point3::origin(), &context.gravity);
                     // A box's footprint comes from its seen top, which an occluder cuts short.
-                    let top_hidden = || occluded_outline_fraction(&frame.depth_m, &d.pixels).is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
+                    let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let refined = if family == ShapeFamily::Box && top_hidden() {
                         lengthen_hidden_side(&symmetric, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
                     } else {
@@ -134,7 +136,7 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     }
                 })
                 .unwrap_or(d.box_in_camera);
-            SceneObject::new(d.class.clone(), d.score, completed).with_points(points)
+            SceneObject::new(d.class.clone(), d.score, completed).with_points(points).with_hidden_outline(hidden_outline)
         })
         .collect()
 }
@@ -359,8 +361,9 @@ pub struct GraspTrialsArgs {
     #[arg(long, value_enum, default_value_t = DetectorChoice::GroundTruth)]
     pub detector: DetectorChoice,
     /// Explain each trial from the simulator's ground truth (never seen by the
-    /// planner): the detected box's error against the true one, and the grasp
-    /// rule's verdict on every planned grasp at its planned pose.
+    /// planner): the detected box's error against the true one, the grasp
+    /// rule's verdict on every planned grasp at its planned pose, and each
+    /// other object's true box beside the nearest detection's.
     #[arg(long)]
     pub diagnose: bool,
 }
