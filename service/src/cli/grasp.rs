@@ -384,9 +384,10 @@ pub struct TrialDiagnosis {
     pub first_grasp_in_object: Option<String>,
     /// The detected box (centre, size, axes) in the target's true natural frame.
     pub detected_box_in_object: String,
-    /// Each other object in the scene: its id and class, its true box
-    /// (centre in the target's true natural frame, edges shortest first) and
-    /// the nearest detection's box (its class, centre error and edges), mm.
+    /// Each other object in the scene: its id and class, its true box (centre,
+    /// edges and axes in the target's true natural frame, then the edges
+    /// shortest first) and the nearest detection's (its class, centre error,
+    /// centre, edges and axes), mm.
     pub neighbours: Vec<String>,
 }
 
