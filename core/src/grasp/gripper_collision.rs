@@ -130,13 +130,9 @@ impl Default for CollisionConfig {
 }
 
 impl CollisionConfig {
-    /// The opening the fingers take for a grasp of width `width_m`.
-    pub fn opening_for(&self, width_m: f64) -> f64 {
-        (width_m + self.opening_margin_m).min(self.gripper.stroke_m)
-    }
-
     /// The opening the fingers take for `grasp`: its width plus its own
-    /// opening margin where it has one, else [`Self::opening_for`].
+    /// opening margin where it has one ([`Grasp::opening_margin_m`]), else
+    /// plus [`Self::opening_margin_m`], at most the stroke.
     pub fn opening_of(&self, grasp: &Grasp) -> f64 {
         (grasp.width + grasp.opening_margin_m.unwrap_or(self.opening_margin_m)).min(self.gripper.stroke_m)
     }
@@ -370,11 +366,16 @@ impl CollisionWorld {
             return Ok(());
         }
         for (part, scene_from_part, half) in self.swept_parts(grasp) {
-            if self.seen_surface.count_in_box(&scene_from_part, &half, MIN_SEEN_POINTS_IN_PART) >= MIN_SEEN_POINTS_IN_PART {
+            if self.meets_seen_surface(&scene_from_part, &half) {
                 return Err(Collision { part, obstacle: Obstacle::SeenSurface });
             }
         }
         Ok(())
+    }
+
+    /// Whether the box `half` at `scene_from_part` holds at least [`MIN_SEEN_POINTS_IN_PART`] seen points.
+    fn meets_seen_surface(&self, scene_from_part: &Isometry3<f64>, half: &Vector3<f64>) -> bool {
+        self.seen_surface.count_in_box(scene_from_part, half, MIN_SEEN_POINTS_IN_PART) >= MIN_SEEN_POINTS_IN_PART
     }
 
     /// Whether every part of `grasp`, grown by `margin_m` on every side over
@@ -386,13 +387,9 @@ impl CollisionWorld {
     pub fn clears_neighbours_by(&self, grasp: &Grasp, margin_m: f64) -> bool {
         self.swept_parts(grasp).iter().all(|(_, scene_from_part, half)| {
             let half = half.add_scalar(margin_m.max(0.0));
-            let center = Point3::from(scene_from_part.translation.vector);
-            let (part, pose, radius) = (Cuboid::new(half.cast::<f32>()), scene_from_part.cast::<f32>(), half.norm());
-            let hits_a_box = self.obstacles.iter().filter(|o| matches!(o.obstacle, Obstacle::Object(_))).any(|o| {
-                (o.center - center).norm() <= o.radius + radius
-                    && parry3d::query::intersection_test(&pose, &part, &o.scene_from_shape, o.primitive.shape()).unwrap_or(true)
-            });
-            !hits_a_box && self.seen_surface.count_in_box(scene_from_part, &half, MIN_SEEN_POINTS_IN_PART) < MIN_SEEN_POINTS_IN_PART
+            let part = PartBox::new(scene_from_part, &half);
+            let hits_a_box = self.obstacles.iter().filter(|o| matches!(o.obstacle, Obstacle::Object(_))).any(|o| part.meets(o));
+            !hits_a_box && !self.meets_seen_surface(scene_from_part, &half)
         })
     }
 
@@ -445,22 +442,37 @@ impl CollisionWorld {
     }
 
     fn first_hit(&self, scene_from_part: &Isometry3<f64>, half: &Vector3<f64>, palm: bool) -> Option<Obstacle> {
-        let center = Point3::from(scene_from_part.translation.vector);
         if self.table.as_ref().is_some_and(|table| table.lowest_height_of_box(scene_from_part, half) < 0.0) {
             return Some(Obstacle::Table);
         }
-        let radius = half.norm();
-        let part = Cuboid::new(half.cast::<f32>());
-        let pose = scene_from_part.cast::<f32>();
-        self.obstacles
-            .iter()
-            .filter(|o| palm || !o.palm_only)
-            .filter(|o| (o.center - center).norm() <= o.radius + radius)
-            .find(|o| {
-                parry3d::query::intersection_test(&pose, &part, &o.scene_from_shape, o.primitive.shape())
-                    .unwrap_or(true)
-            })
-            .map(|o| o.obstacle)
+        let part = PartBox::new(scene_from_part, half);
+        self.obstacles.iter().filter(|o| palm || !o.palm_only).find(|o| part.meets(o)).map(|o| o.obstacle)
+    }
+}
+
+/// A gripper part's (swept) box, ready for the obstacle tests.
+struct PartBox {
+    center: Point3<f64>,
+    radius: f64,
+    shape: Cuboid,
+    pose: Isometry3<f32>,
+}
+
+impl PartBox {
+    fn new(scene_from_part: &Isometry3<f64>, half: &Vector3<f64>) -> PartBox {
+        PartBox {
+            center: Point3::from(scene_from_part.translation.vector),
+            radius: half.norm(),
+            shape: Cuboid::new(half.cast::<f32>()),
+            pose: scene_from_part.cast::<f32>(),
+        }
+    }
+
+    /// Whether the box meets `obstacle`: their bounding spheres first, then parry's exact test.
+    fn meets(&self, obstacle: &ObstacleShape) -> bool {
+        (obstacle.center - self.center).norm() <= obstacle.radius + self.radius
+            && parry3d::query::intersection_test(&self.pose, &self.shape, &obstacle.scene_from_shape, obstacle.primitive.shape())
+                .unwrap_or(true)
     }
 }
 

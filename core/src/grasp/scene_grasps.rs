@@ -710,27 +710,13 @@ fn reachable_best_first(
     // A stable sort on scores rounded to SCORE_RESOLUTION: equal grasps keep their generator's order.
     let rounded = |g: &Grasp| (g.score / SCORE_RESOLUTION).round();
     scored.sort_by(|a, b| rounded(b).total_cmp(&rounded(a)));
-    if let Some(world) = world.filter(|_| config.neighbour_clearance_m > 0.0) {
-        let (mut clear, mut close) = (Vec::with_capacity(scored.len()), Vec::new());
-        for grasp in scored {
-            match with_neighbour_clearance(&grasp, world, config) {
-                Some(cleared) => clear.push(cleared),
-                None => close.push(grasp),
-            }
-        }
-        clear.append(&mut close);
-        scored = clear;
-    }
     let gripper = &config.collision.gripper;
     let limit = config.max_grasps.unwrap_or(usize::MAX);
     let mut grasps = Vec::with_capacity(scored.len().min(limit));
-    for grasp in scored {
-        if grasps.len() >= limit {
-            break;
-        }
+    let mut keep_if_clear_and_reachable = |grasp: Grasp, grasps: &mut Vec<Grasp>| {
         if let Some(Err(hit)) = world.map(|w| w.check_seen_surface(&grasp)) {
             counts.count(&Rejection::Collision(hit));
-            continue;
+            return;
         }
         let at = context.base_from_scene * grasp.tool_pose(gripper);
         let pre = context.base_from_scene * grasp.pre_grasp_tool_pose(gripper, config.collision.approach_distance_m);
@@ -739,9 +725,30 @@ fn reachable_best_first(
         } else {
             counts.count(&Rejection::Unreachable);
         }
+    };
+    // Those that do not clear the neighbours wait until every one that does has been tried;
+    // the clearance is only asked of grasps the limit may still take.
+    let clearance = world.filter(|_| config.neighbour_clearance_m > 0.0);
+    let mut close = Vec::new();
+    for grasp in scored {
+        if grasps.len() >= limit {
+            break;
+        }
+        match clearance.map(|w| with_neighbour_clearance(&grasp, w, config)) {
+            Some(None) => close.push(grasp),
+            Some(Some(cleared)) => keep_if_clear_and_reachable(cleared, &mut grasps),
+            None => keep_if_clear_and_reachable(grasp, &mut grasps),
+        }
+    }
+    for grasp in close {
+        if grasps.len() >= limit {
+            break;
+        }
+        keep_if_clear_and_reachable(grasp, &mut grasps);
     }
     grasps
 }
+
 
 /// `grasp` where its gripper clears the other objects and the seen surface
 /// by [`GoalGraspConfig::neighbour_clearance_m`]; else the same grasp with

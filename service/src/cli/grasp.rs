@@ -477,15 +477,14 @@ fn diagnose(
     let object_from_camera = object_from_base * base_from_camera;
     let mm = |p: &Point3<f64>| format!("({:.1}, {:.1}, {:.1})", p.x * 1e3, p.y * 1e3, p.z * 1e3);
     let dir = |v: &Vector3<f64>| format!("({:.2}, {:.2}, {:.2})", v.x, v.y, v.z);
-    let m = detected.rotation.matrix();
-    let detected_box_in_object = format!(
-        "centre {} size {} axes {} {} {}",
-        mm(&(object_from_camera * detected.center)),
-        mm(&Point3::from(detected.size)),
-        dir(&(object_from_camera.rotation * m.column(0).into_owned())),
-        dir(&(object_from_camera.rotation * m.column(1).into_owned())),
-        dir(&(object_from_camera.rotation * m.column(2).into_owned())),
-    );
+    // A box's centre, edges and axes in the target's true frame, from the frame `object_from_box_frame` maps.
+    let in_object = |b: &OrientedBox3, object_from_box_frame: &Isometry3<f64>| {
+        let axes = object_from_box_frame.rotation.to_rotation_matrix() * b.rotation;
+        let axes = (0..3).map(|i| dir(&axes.matrix().column(i).into_owned())).collect::<Vec<_>>().join(" ");
+        (mm(&(object_from_box_frame * b.center)), mm(&Point3::from(b.size)), axes)
+    };
+    let (centre, size, axes) = in_object(detected, &object_from_camera);
+    let detected_box_in_object = format!("centre {centre} size {size} axes {axes}");
     let first_grasp_in_object = planned.and_then(|p| p.grasps.first()).map(|g| {
         let o = g.transformed(&object_from_camera);
         let pose = base_from_camera * g.tool_pose(&XARM_GRIPPER);
@@ -540,30 +539,12 @@ fn diagnose(
                 .map_or_else(
                     || "no detection".to_string(),
                     |(d, error)| {
-                        let m = object_from_camera.rotation.to_rotation_matrix() * d.bbox.rotation;
-                        format!(
-                            "nearest detection {} off by {:.1}, at {}, size {}, axes {} {} {}",
-                            d.class,
-                            error * 1e3,
-                            mm(&(object_from_camera * d.bbox.center)),
-                            mm(&Point3::from(d.bbox.size)),
-                            dir(&m.matrix().column(0).into_owned()),
-                            dir(&m.matrix().column(1).into_owned()),
-                            dir(&m.matrix().column(2).into_owned())
-                        )
+                        let (centre, size, axes) = in_object(&d.bbox, &object_from_camera);
+                        format!("nearest detection {} off by {:.1}, at {centre}, size {size}, axes {axes}", d.class, error * 1e3)
                     },
                 );
-            let t = object_from_base.rotation.to_rotation_matrix() * true_box.rotation;
-            let axes = (0..3).map(|i| dir(&t.matrix().column(i).into_owned())).collect::<Vec<_>>().join(" ");
-            format!(
-                "{} {} at {}, size {}, axes {axes}, {}; {}",
-                o.id,
-                o.class.name(),
-                mm(&(object_from_base * true_box.center)),
-                mm(&Point3::from(true_box.size)),
-                edges(true_box.size),
-                nearest
-            )
+            let (centre, size, axes) = in_object(&true_box, &object_from_base);
+            format!("{} {} at {centre}, size {size}, axes {axes}, {}; {nearest}", o.id, o.class.name(), edges(true_box.size))
         })
         .collect();
     Some(TrialDiagnosis {
