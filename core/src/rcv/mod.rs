@@ -15,3 +15,4 @@ pub mod own_gripper;
 pub mod projection_axes;
 pub mod pseudo_view;
 pub mod recursion;
+pub mod resegmentation;

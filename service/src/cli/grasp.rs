@@ -17,6 +17,7 @@ use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
+use handover_core::rcv::resegmentation::resegmented_points;
 use crate::robot::perception::{Perception, SimPerception, detection_points, seen_surface};
 use handover_core::{BoxRecord, CameraIntrinsics, OrientedBox3, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
@@ -90,7 +91,9 @@ pub const MAX_OCCLUDED_OUTLINE: f64 = 0.05;
 pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
-/// segmented points and the share of their outline that borders something
+/// points cut afresh from the frame where RCV refined their box
+/// ([`resegmented_points`]: the padded camera-image box's points in the final
+/// box, less a neighbour's) and the share of their outline that borders something
 /// nearer ([`SceneObject::hidden_outline`]), round objects' boxes completed on the unseen side,
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
@@ -104,7 +107,10 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
         .iter()
         .enumerate()
         .map(|(index, d)| {
-            let points = detection_points(frame, d);
+            let others: Vec<OrientedBox3> =
+                detections.iter().enumerate().filter(|(other, _)| *other != index).map(|(_, o)| o.box_in_camera).collect();
+            // A box RCV refined takes its points afresh from the frame; one it could not keeps its frustum's.
+            let points = if d.steps > 0 { resegmented_points(frame, d, &others) } else { detection_points(frame, d) };
             let hidden_outline = occluded_outline_fraction(&frame.depth_m, &d.pixels);
             // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points.
             let unrefined = (!d.converged && d.steps == 0)
@@ -122,9 +128,7 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     let refined = if family == ShapeFamily::Box && top_hidden() {
                         lengthen_hidden_side(&symmetric, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
                     } else {
-                        let neighbours: Vec<OrientedBox3> =
-                            detections.iter().enumerate().filter(|(other, _)| *other != index).map(|(_, o)| o.box_in_camera).collect();
-                        refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &neighbours)
+                        refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others)
                     };
                     // Curved objects' level boxes are not grown to the table:
                     // their generator fits the points inside the box, and a box
