@@ -22,10 +22,15 @@
 //!   so where the top of the fruit is seen all round, the centre is its
 //!   apex instead: the highest point of a paraboloid through the cap (the
 //!   points within [`CAP_FRACTION`] of the height under the top; a fruit
-//!   resting on the table has its highest point over its centre). About
-//!   that centre an ellipse is fitted to the band (the known centre makes the
-//!   seen half as good as the whole), and its axes become the box's
-//!   horizontal axes and edges.
+//!   resting on the table has its highest point over its centre). Where the
+//!   cap is not seen all round (a neighbour in front hides part of it), the centre is that of a
+//!   sphere through all the seen surface over a quarter of the height
+//!   ([`sphere_centre`]): a sphere misses the widest circle, but its centre
+//!   stays over the fruit's, where the band's circle through two short arcs
+//!   came out 6-9 mm off and 6-15 mm small. About that centre an ellipse is
+//!   fitted to the band (the known centre makes the seen half as good as the
+//!   whole), its half axes no longer than the band's farthest point from
+//!   it, and its axes become the box's horizontal axes and edges.
 //! - **Container** (bowl, cup, mug): the points from [`RIM_BAND_BELOW_M`]
 //!   under the rim's height to [`RIM_BAND_M`] over it. A mug's handle sits
 //!   lower than its rim and is left out by the band. The first circle is
@@ -271,7 +276,7 @@ fn fit_upright(
     let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= lo && q.z <= hi).map(|q| (q.x, q.y)).collect();
     let (cx, cy, radius) = fit_circle(&ring)?;
     let (cx, cy, radius) = match band {
-        Band::Middle => recentre_on_apex(&local, top, &ring, (cx, cy, radius)),
+        Band::Middle => recentre_on_fruit_centre(&local, top, &ring, (cx, cy, radius)),
         Band::Body => refine_circle_geometrically(&ring, (cx, cy, radius)),
         Band::Rim | Band::RingFace => {
             let camera = table_coords(&Point3::origin(), frame, table);
@@ -299,6 +304,9 @@ fn fit_upright(
     if band == Band::Middle {
         let centred: Vec<(f64, f64)> = ring.iter().map(|(x, y)| (x - cx, y - cy)).collect();
         if let Some((major, minor, angle)) = fit_centred_ellipse(&centred) {
+            // No half axis reaches past the farthest point of the band: beyond the seen arcs the fit only extrapolates.
+            let reach = centred.iter().map(|(x, y)| x.hypot(*y)).fold(0.0, f64::max);
+            let (major, minor) = (major.min(reach), minor.min(reach));
             if plausible(major, reference, ratio) && plausible(minor, reference, ratio) {
                 let m = frame.matrix();
                 let g = m.column(1).into_owned();
@@ -687,17 +695,71 @@ pub const CAP_FRACTION: f64 = 0.3;
 /// (an ellipse's seen half reaches out to its longer half axis).
 pub const RECENTRED_RADIUS_PERCENTILE: f64 = 0.9;
 
-/// The circle recentred on the fruit's apex where the cap allows it, its
-/// radius [`RECENTRED_RADIUS_PERCENTILE`] of the band's distances from the apex.
-fn recentre_on_apex(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circle: (f64, f64, f64)) -> (f64, f64, f64) {
+/// The circle recentred on the fruit's apex where its cap is seen all round,
+/// on its sphere's centre ([`sphere_centre`]) where it is not, either within
+/// the circle's radius of the circle's centre; its radius
+/// [`RECENTRED_RADIUS_PERCENTILE`] of the band's distances from the new centre.
+fn recentre_on_fruit_centre(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circle: (f64, f64, f64)) -> (f64, f64, f64) {
     let (cx, cy, radius) = circle;
     let cap: Vec<Vector3<f64>> = local.iter().filter(|q| q.z >= top * (1.0 - CAP_FRACTION)).copied().collect();
-    let Some((ax, ay)) = fit_apex(&cap, (cx, cy)) else { return circle };
-    if (ax - cx).hypot(ay - cy) > radius || !surrounded(&cap, (ax, ay)) {
-        return circle;
-    }
+    let apex = fit_apex(&cap, (cx, cy)).filter(|&(ax, ay)| (ax - cx).hypot(ay - cy) <= radius && surrounded(&cap, (ax, ay)));
+    let sphere = || sphere_centre(local, top, circle).filter(|&(sx, sy)| (sx - cx).hypot(sy - cy) <= radius);
+    let Some((ax, ay)) = apex.or_else(sphere) else { return circle };
     let r = percentile(ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect(), RECENTRED_RADIUS_PERCENTILE);
     (ax, ay, r)
+}
+
+/// A fruit's points this high over the table, as a fraction of its height,
+/// go into the sphere fit of [`sphere_centre`].
+pub const SPHERE_FIT_FROM_FRACTION: f64 = 0.25;
+/// Gauss-Newton steps of the sphere fit, and the points' residual past which
+/// a point is left out of the second fit, metres.
+const SPHERE_FIT_STEPS: usize = 12;
+const SPHERE_OUTLIER_M: f64 = 0.004;
+
+/// The level centre of a fruit whose cap is not seen all round (a neighbour
+/// hides its near side): the centre of the sphere fitted, by the points'
+/// distances (Gauss-Newton from the band's circle), to every point over
+/// [`SPHERE_FIT_FROM_FRACTION`] of its height, refitted without the points
+/// more than [`SPHERE_OUTLIER_M`] off the first sphere. The band's circle of a
+/// half-hidden fruit is fitted to a short arc and comes out small and
+/// pulled towards the seen side; the sphere takes the cap and the whole seen
+/// flank. `None` for too few points, a singular or non-finite fit, or a
+/// radius outside [1 / [`PLAUSIBLE_RATIO`], [`PLAUSIBLE_RATIO`]] times half
+/// the height.
+fn sphere_centre(local: &[Vector3<f64>], top: f64, circle: (f64, f64, f64)) -> Option<(f64, f64)> {
+    let upper: Vec<Vector3<f64>> = local.iter().filter(|q| q.z >= SPHERE_FIT_FROM_FRACTION * top).copied().collect();
+    let fit = |points: &[Vector3<f64>], start: nalgebra::Vector4<f64>| -> Option<nalgebra::Vector4<f64>> {
+        if points.len() < MIN_FIT_POINTS {
+            return None;
+        }
+        let mut s = start;
+        for _ in 0..SPHERE_FIT_STEPS {
+            let centre = Vector3::new(s.x, s.y, s.z);
+            let mut normal = nalgebra::Matrix4::<f64>::zeros();
+            let mut rhs = nalgebra::Vector4::<f64>::zeros();
+            for q in points {
+                let d = q - centre;
+                let n = d.norm().max(1e-9);
+                let j = nalgebra::Vector4::new(-d.x / n, -d.y / n, -d.z / n, -1.0);
+                let r = n - s.w;
+                normal += j * j.transpose();
+                rhs += j * r;
+            }
+            let step = normal.cholesky()?.solve(&rhs);
+            s -= step;
+            if step.norm() < 1e-7 {
+                break;
+            }
+        }
+        s.iter().all(|v| v.is_finite()).then_some(s)
+    };
+    let start = nalgebra::Vector4::new(circle.0, circle.1, top / 2.0, top / 2.0);
+    let first = fit(&upper, start)?;
+    let centre = Vector3::new(first.x, first.y, first.z);
+    let inliers: Vec<Vector3<f64>> = upper.iter().filter(|q| ((*q - centre).norm() - first.w).abs() <= SPHERE_OUTLIER_M).copied().collect();
+    let sphere = fit(&inliers, first)?;
+    plausible(sphere.w, top / 2.0, PLAUSIBLE_RATIO).then_some((sphere.x, sphere.y))
 }
 
 /// Sectors around the rim in which its inner and outer edges are read.
@@ -1063,6 +1125,48 @@ mod tests {
         // Without a table, or for a cylinder lying down, nothing changes.
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), None), seen);
         assert_eq!(refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table())), seen);
+    }
+
+    #[test]
+    fn a_ball_half_hidden_behind_a_neighbour_gets_its_centre_from_a_sphere_through_its_seen_surface() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A 76 mm ball resting on the table (camera y = 0.5) at depth 0.5,
+        // 45 degrees under the camera, seen on a 1-degree grid with 1.5 mm of
+        // depth noise along the rays; a neighbour in front, as tall as the
+        // ball, hides everything nearer the camera than its centre less 5 mm.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let noise = Normal::new(0.0, 0.0015).expect("a spread");
+        let r = 0.038;
+        let centre = Point3::new(0.02, 0.5 - r, 0.5);
+        let mut points = Vec::new();
+        for i in 0..180 {
+            let polar = std::f64::consts::PI * (i as f64 + 0.5) / 180.0;
+            for j in 0..360 {
+                let azimuth = std::f64::consts::TAU * j as f64 / 360.0;
+                let n = Vector3::new(polar.sin() * azimuth.cos(), -polar.cos(), polar.sin() * azimuth.sin());
+                let p = centre + n * r;
+                if n.dot(&(Point3::origin() - p)) > 0.0 && p.z >= centre.z - 0.005 {
+                    points.push(p + p.coords.normalize() * noise.sample(&mut rng));
+                }
+            }
+        }
+        // The detector's box: 12 mm small and 6 mm off, away from the camera.
+        let seen = OrientedBox3 { center: centre + Vector3::new(0.0, 0.0, 0.006), size: Vector3::new(0.064, 0.07, 0.064), rotation: Rotation3::identity() };
+        let frame = upright_frame(&seen, &Vector3::y());
+        let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, &frame, &table())).collect();
+        let at = table_coords(&centre, &frame, &table());
+        // The circle through the band at mid-height (a short arc on each side) is off by more than a millimetre.
+        let ring: Vec<(f64, f64)> = local.iter().filter(|q| (q.z - r).abs() < MIDDLE_BAND_FRACTION * 2.0 * r).map(|q| (q.x, q.y)).collect();
+        let band = fit_circle(&ring).expect("a circle");
+        assert!((band.0 - at.x).hypot(band.1 - at.y) > 1e-3, "{band:?}");
+        // The sphere through the whole seen surface is within 0.6 mm.
+        let (cx, cy) = sphere_centre(&local, 2.0 * r, band).expect("a sphere");
+        assert!((cx - at.x).hypot(cy - at.y) < 6e-4, "({cx}, {cy}) against ({}, {})", at.x, at.y);
+        // The box is centred on it (1.8 mm off from the band's circle alone) and as wide as the ball.
+        let done = refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), Some(&table()));
+        assert!((done.center - centre).norm() < 1.2e-3, "{:?}", done.center);
+        assert!((done.size.x - 2.0 * r).abs() < 3e-3 && (done.size.z - 2.0 * r).abs() < 3e-3, "{:?}", done.size);
     }
 
     /// The points a camera at the origin sees of an ellipsoid lying on the
