@@ -41,18 +41,35 @@ pub const IMAGE_BOX_PADDING: f64 = 0.1;
 /// own segmentation margin ([`super::recursion::RcvConfig`]'s default).
 pub const BOX_MARGIN_M: f64 = 0.015;
 
+/// At most this many points are kept, evenly spaced in the image's row
+/// order: RCV's own cap ([`super::recursion::RcvConfig`]'s default
+/// `max_points`). Every point of a large object's box made GoalGrasp's
+/// planning 1.4-1.5 times as long (13 against 9 ms median, seeds
+/// 9000-9149), its generators reading each object's points per candidate.
+pub const MAX_POINTS: usize = 2500;
+
 /// The camera-frame points of `detection` cut afresh from `frame` (see the
 /// module's documentation), with `others` the boxes of the frame's other
 /// detections (camera frame).
 pub fn resegmented_points(frame: &RgbdFrame, detection: &Detection3d, others: &[OrientedBox3]) -> Vec<Point3<f64>> {
     let own = &detection.box_in_camera;
     let grown = OrientedBox3 { size: own.size + Vector3::repeat(2.0 * BOX_MARGIN_M), ..*own };
-    frustum_points(frame, &padded(&detection.image_box, IMAGE_BOX_PADDING))
+    let points: Vec<Point3<f64>> = frustum_points(frame, &padded(&detection.image_box, IMAGE_BOX_PADDING))
         .into_iter()
         .map(|p| p.position)
         .filter(|p| grown.contains(p))
         .filter(|p| own.contains(p) || !others.iter().any(|other| other.contains(p)))
-        .collect()
+        .collect();
+    evenly_spaced(points, MAX_POINTS)
+}
+
+/// At most `max` of `points`, evenly spaced in their order.
+fn evenly_spaced(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
+    let n = points.len();
+    if n <= max {
+        return points;
+    }
+    (0..max).map(|i| points[i * n / max]).collect()
 }
 
 /// `bbox` grown by `fraction` of its width and height on each side.
@@ -140,6 +157,15 @@ mod tests {
         assert_eq!(alone.len(), 400);
         assert_eq!(beside.len(), 380);
         assert!(beside.iter().all(|p| p.x > left + 0.25 * step));
+    }
+
+    #[test]
+    fn a_large_objects_points_are_thinned_evenly_to_the_cap() {
+        let points: Vec<Point3<f64>> = (0..5001).map(|i| Point3::new(i as f64, 0.0, 1.0)).collect();
+        let kept = evenly_spaced(points.clone(), MAX_POINTS);
+        assert_eq!(kept.len(), MAX_POINTS);
+        assert_eq!((kept[0].x, kept[1].x, kept[MAX_POINTS - 1].x), (0.0, 2.0, 4998.0));
+        assert_eq!(evenly_spaced(points[..10].to_vec(), MAX_POINTS).len(), 10);
     }
 
     #[test]
