@@ -16,8 +16,9 @@
 //! camera-image box grown by [`IMAGE_BOX_PADDING`] on each side whose point
 //! lies in the final box grown by [`BOX_MARGIN_M`], less the points inside
 //! another detection's box and outside this one's (a neighbour's side in
-//! the grown boxes is the neighbour's). The final box, which takes every
-//! view into account, decides; the steps before it do not.
+//! the grown boxes is the neighbour's), thinned evenly to [`MAX_POINTS`].
+//! The final box, which takes every view into account, decides; the steps
+//! before it do not.
 
 use nalgebra::{Point3, Vector3};
 
@@ -34,7 +35,8 @@ use super::recursion::Detection3d;
 /// the fresh cut held 2 more of the 92 half-hidden targets than RCV's own
 /// points and as many of the 273 others; padded by 5% (2-7 pixels on the
 /// simulated camera's boxes), 4 and 1 more; by 10%, 6 more and as many; by
-/// 15%, the same as 10%.
+/// 15%, the same as 10% (all before the fruit's sphere centre and the cap of
+/// [`MAX_POINTS`]).
 pub const IMAGE_BOX_PADDING: f64 = 0.1;
 
 /// Points this far outside the final box still belong to it, metres: RCV's
