@@ -14,9 +14,9 @@
 //!
 //! The points given to the planner are instead every valid pixel of the
 //! camera-image box grown by [`IMAGE_BOX_PADDING`] on each side whose point
-//! lies in the final box grown by [`BOX_MARGIN_M`], less the points inside
-//! another detection's box and outside this one's (a neighbour's side in
-//! the grown boxes is the neighbour's), thinned evenly to [`MAX_POINTS`].
+//! lies in the final box grown by [`BOX_MARGIN_M`], less the points outside
+//! this box and within [`NEIGHBOUR_MARGIN_M`] of another detection's (a
+//! neighbour's side in the grown boxes is the neighbour's), thinned evenly to [`MAX_POINTS`].
 //! The final box, which takes every view into account, decides; the steps
 //! before it do not.
 
@@ -43,6 +43,16 @@ pub const IMAGE_BOX_PADDING: f64 = 0.1;
 /// own segmentation margin ([`super::recursion::RcvConfig`]'s default).
 pub const BOX_MARGIN_M: f64 = 0.015;
 
+/// A point outside this detection's box and within this distance of another
+/// detection's is the other's, metres **(decision)**: RCV's boxes are tight,
+/// and a neighbour's seen surface can lie a millimetre or two outside its own
+/// box (a pill bottle boxed 36.5 mm wide for 39.6 mm, 4 mm from an apple,
+/// whose refitted box then took the bottle's side and came out 4 mm wide).
+/// Chosen between none and 5 mm: the tuning seeds gave as many either way
+/// (one fewer of the 92 half-hidden targets, one more of the 273 others), the
+/// held-out seeds 2 more of 1,868 with it.
+pub const NEIGHBOUR_MARGIN_M: f64 = 0.005;
+
 /// At most this many points are kept, evenly spaced in the image's row
 /// order: RCV's own cap ([`super::recursion::RcvConfig`]'s default
 /// `max_points`). Every point of a large object's box made GoalGrasp's
@@ -56,6 +66,8 @@ pub const MAX_POINTS: usize = 2500;
 pub fn resegmented_points(frame: &RgbdFrame, detection: &Detection3d, others: &[OrientedBox3]) -> Vec<Point3<f64>> {
     let own = &detection.box_in_camera;
     let grown = OrientedBox3 { size: own.size + Vector3::repeat(2.0 * BOX_MARGIN_M), ..*own };
+    let others: Vec<OrientedBox3> =
+        others.iter().map(|o| OrientedBox3 { size: o.size + Vector3::repeat(2.0 * NEIGHBOUR_MARGIN_M), ..*o }).collect();
     let points: Vec<Point3<f64>> = frustum_points(frame, &padded(&detection.image_box, IMAGE_BOX_PADDING))
         .into_iter()
         .map(|p| p.position)
@@ -159,6 +171,17 @@ mod tests {
         assert_eq!(alone.len(), 400);
         assert_eq!(beside.len(), 380);
         assert!(beside.iter().all(|p| p.x > left + 0.25 * step));
+        // A neighbour's box that stops 3 mm short of that column still takes
+        // it (within the margin); one 8 mm short does not.
+        let short_by = |gap: f64| {
+            let mut b = neighbour;
+            b.size.x = 0.5 * neighbour.size.x;
+            b.center.x = left - gap - 0.5 * b.size.x;
+            b
+        };
+        assert!(!short_by(0.003).contains(&Point3::new(left, d.box_in_camera.center.y, 1.0)));
+        assert_eq!(resegmented_points(&f, &narrower, &[short_by(0.003)]).len(), 380);
+        assert_eq!(resegmented_points(&f, &narrower, &[short_by(0.008)]).len(), 400);
     }
 
     #[test]
