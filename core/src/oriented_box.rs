@@ -49,6 +49,11 @@ impl OrientedBox3 {
         self.size.x * self.size.y * self.size.z
     }
 
+    /// The same box with every face moved out by `margin_m` (in by a negative one).
+    pub fn grown(&self, margin_m: f64) -> OrientedBox3 {
+        OrientedBox3 { size: self.size.add_scalar(2.0 * margin_m), ..*self }
+    }
+
     /// Whether a point (in the box's frame of expression) lies inside or on the box.
     pub fn contains(&self, point: &Point3<f64>) -> bool {
         let local = self.rotation.inverse() * (point - self.center);
@@ -82,6 +87,21 @@ mod tests {
         assert!((b.volume() - 48.0).abs() < 1e-12);
         // The pose maps the box's own corner (1, 2, 3) to the same place.
         assert!((b.pose() * Point3::new(1.0, 2.0, 3.0) - c).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_grown_box_moves_every_face_out_and_keeps_its_pose() {
+        let b = OrientedBox3 {
+            center: Point3::new(1.0, 0.0, 0.0),
+            size: Vector3::new(2.0, 4.0, 6.0),
+            rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
+        };
+        let g = b.grown(0.25);
+        assert_eq!((g.center, g.rotation), (b.center, b.rotation));
+        assert!((g.size - Vector3::new(2.5, 4.5, 6.5)).norm() < 1e-12);
+        // 1.2 m along base y is 1.2 m along the box's own x: outside the box, inside the grown one.
+        assert!(!b.contains(&Point3::new(1.0, 1.2, 0.0)) && g.contains(&Point3::new(1.0, 1.2, 0.0)));
+        assert!((b.grown(-0.5).size - Vector3::new(1.0, 3.0, 5.0)).norm() < 1e-12);
     }
 }
 

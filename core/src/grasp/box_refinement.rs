@@ -144,7 +144,7 @@ pub fn refine_box_among(
 ) -> OrientedBox3 {
     let (Some(g), Some(table)) = (gravity.try_normalize(1e-12), table) else { return *bbox };
     // Only points near the box: segmentation leftovers are not the object.
-    let grown = OrientedBox3 { size: bbox.size.add_scalar(0.02), ..*bbox };
+    let grown = bbox.grown(0.01);
     let near: Vec<Point3<f64>> = points.iter().copied().filter(|p| grown.contains(p)).collect();
     if near.len() < MIN_FIT_POINTS {
         return *bbox;
@@ -589,7 +589,7 @@ fn clear_of_the_table(
     table: &TablePlane,
     neighbours: &[OrientedBox3],
 ) -> (Vec<Point3<f64>>, Vec<bool>) {
-    let grown: Vec<OrientedBox3> = neighbours.iter().map(|b| OrientedBox3 { size: b.size.add_scalar(2.0 * CLAIM_MARGIN_M), ..*b }).collect();
+    let grown: Vec<OrientedBox3> = neighbours.iter().map(|b| b.grown(CLAIM_MARGIN_M)).collect();
     points
         .iter()
         .filter_map(|p| {

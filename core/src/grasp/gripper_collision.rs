@@ -340,7 +340,7 @@ impl CollisionWorld {
         target_box: &OrientedBox3,
         target_points: &[Point3<f64>],
     ) -> CollisionWorld {
-        let grown = OrientedBox3 { size: target_box.size.add_scalar(2.0 * SEEN_TARGET_MARGIN_M), ..*target_box };
+        let grown = target_box.grown(SEEN_TARGET_MARGIN_M);
         let reach = target_box.size.norm() / 2.0 + SEEN_SURFACE_REACH_M;
         let coordinates: Vec<[f64; 3]> = target_points.iter().map(|p| [p.x, p.y, p.z]).collect();
         let own: Option<ImmutableKdTree<f64, 3>> = (!coordinates.is_empty()).then(|| ImmutableKdTree::new_from_slice(&coordinates));

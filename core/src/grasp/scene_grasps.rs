@@ -749,7 +749,6 @@ fn reachable_best_first(
     grasps
 }
 
-
 /// `grasp` where its gripper clears the other objects and the seen surface
 /// by [`GoalGraspConfig::neighbour_clearance_m`]; else the same grasp with
 /// the fingers opened only [`GoalGraspConfig::near_neighbour_opening_margin_m`]

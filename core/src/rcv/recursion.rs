@@ -669,13 +669,13 @@ fn view_image(view: &PseudoView) -> DetectorImage<'_> {
     DetectorImage { color: &view.image, source_pixels: Some(&view.source_pixels) }
 }
 
-/// Keeps at most `max` points, evenly spread over the input order (deterministic).
-fn subsample(points: &mut Vec<ColoredPoint>, max: usize) {
+/// Keeps at most `max` points (none for 0: no cap), evenly spread over the input order (deterministic).
+pub(crate) fn subsample<T: Copy>(points: &mut Vec<T>, max: usize) {
     if max == 0 || points.len() <= max {
         return;
     }
     let n = points.len();
-    let kept: Vec<ColoredPoint> = (0..max).map(|i| points[i * n / max]).collect();
+    let kept: Vec<T> = (0..max).map(|i| points[i * n / max]).collect();
     *points = kept;
 }
 
@@ -739,7 +739,7 @@ fn projected_box(view: &PseudoView, box_in_frame: &OrientedBox3) -> BoundingBox2
 
 /// Indices of the points inside the box grown by `margin` on every side (step 2f).
 fn segment(points: &[ColoredPoint], box_in_camera: &OrientedBox3, margin: f64) -> Vec<usize> {
-    let grown = OrientedBox3 { size: box_in_camera.size + Vector3::repeat(2.0 * margin), ..*box_in_camera };
+    let grown = box_in_camera.grown(margin);
     (0..points.len()).filter(|&i| grown.contains(&points[i].position)).collect()
 }
 

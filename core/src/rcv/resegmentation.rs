@@ -20,14 +20,14 @@
 //! The final box, which takes every view into account, decides; the steps
 //! before it do not.
 
-use nalgebra::{Point3, Vector3};
+use nalgebra::Point3;
 
 use crate::bbox2d::BoundingBox2d;
 use crate::frame::RgbdFrame;
 use crate::oriented_box::OrientedBox3;
 
 use super::frustum::frustum_points;
-use super::recursion::Detection3d;
+use super::recursion::{Detection3d, subsample};
 
 /// The camera-image box is grown by this fraction of its width and height on
 /// each side **(decision)**. Chosen on the tuning seeds (`sim grasp-trials
@@ -65,25 +65,16 @@ pub const MAX_POINTS: usize = 2500;
 /// detections (camera frame).
 pub fn resegmented_points(frame: &RgbdFrame, detection: &Detection3d, others: &[OrientedBox3]) -> Vec<Point3<f64>> {
     let own = &detection.box_in_camera;
-    let grown = OrientedBox3 { size: own.size + Vector3::repeat(2.0 * BOX_MARGIN_M), ..*own };
-    let others: Vec<OrientedBox3> =
-        others.iter().map(|o| OrientedBox3 { size: o.size + Vector3::repeat(2.0 * NEIGHBOUR_MARGIN_M), ..*o }).collect();
-    let points: Vec<Point3<f64>> = frustum_points(frame, &padded(&detection.image_box, IMAGE_BOX_PADDING))
+    let grown = own.grown(BOX_MARGIN_M);
+    let others: Vec<OrientedBox3> = others.iter().map(|o| o.grown(NEIGHBOUR_MARGIN_M)).collect();
+    let mut points: Vec<Point3<f64>> = frustum_points(frame, &padded(&detection.image_box, IMAGE_BOX_PADDING))
         .into_iter()
         .map(|p| p.position)
         .filter(|p| grown.contains(p))
         .filter(|p| own.contains(p) || !others.iter().any(|other| other.contains(p)))
         .collect();
-    evenly_spaced(points, MAX_POINTS)
-}
-
-/// At most `max` of `points`, evenly spaced in their order.
-fn evenly_spaced(points: Vec<Point3<f64>>, max: usize) -> Vec<Point3<f64>> {
-    let n = points.len();
-    if n <= max {
-        return points;
-    }
-    (0..max).map(|i| points[i * n / max]).collect()
+    subsample(&mut points, MAX_POINTS);
+    points
 }
 
 /// `bbox` grown by `fraction` of its width and height on each side.
@@ -187,10 +178,14 @@ mod tests {
     #[test]
     fn a_large_objects_points_are_thinned_evenly_to_the_cap() {
         let points: Vec<Point3<f64>> = (0..5001).map(|i| Point3::new(i as f64, 0.0, 1.0)).collect();
-        let kept = evenly_spaced(points.clone(), MAX_POINTS);
+        let thinned = |mut p: Vec<Point3<f64>>| {
+            subsample(&mut p, MAX_POINTS);
+            p
+        };
+        let kept = thinned(points.clone());
         assert_eq!(kept.len(), MAX_POINTS);
         assert_eq!((kept[0].x, kept[1].x, kept[MAX_POINTS - 1].x), (0.0, 2.0, 4998.0));
-        assert_eq!(evenly_spaced(points[..10].to_vec(), MAX_POINTS).len(), 10);
+        assert_eq!(thinned(points[..10].to_vec()).len(), 10);
     }
 
     #[test]
