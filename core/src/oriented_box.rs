@@ -71,13 +71,18 @@ impl OrientedBox3 {
 mod tests {
     use super::*;
 
-    #[test]
-    fn corners_of_a_rotated_box_are_where_computed_by_hand() {
-        let b = OrientedBox3 {
+    /// 2 x 4 x 6 m, centred at x = 1, turned 90 degrees about z.
+    fn turned_box() -> OrientedBox3 {
+        OrientedBox3 {
             center: Point3::new(1.0, 0.0, 0.0),
             size: Vector3::new(2.0, 4.0, 6.0),
             rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
-        };
+        }
+    }
+
+    #[test]
+    fn corners_of_a_rotated_box_are_where_computed_by_hand() {
+        let b = turned_box();
         // (+x, +y, +z) corner: local (1, 2, 3) rotated 90 deg about z is (-2, 1, 3).
         let c = b.corners()[7];
         assert!((c - Point3::new(-1.0, 1.0, 3.0)).norm() < 1e-12);
@@ -91,11 +96,7 @@ mod tests {
 
     #[test]
     fn a_grown_box_moves_every_face_out_and_keeps_its_pose() {
-        let b = OrientedBox3 {
-            center: Point3::new(1.0, 0.0, 0.0),
-            size: Vector3::new(2.0, 4.0, 6.0),
-            rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
-        };
+        let b = turned_box();
         let g = b.grown(0.25);
         assert_eq!((g.center, g.rotation), (b.center, b.rotation));
         assert!((g.size - Vector3::new(2.5, 4.5, 6.5)).norm() < 1e-12);
