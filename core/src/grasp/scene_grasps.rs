@@ -44,7 +44,9 @@
 //! neighbours' boxes and those points by a margin come before the ones that
 //! pass closer, with the fingers opened less where that is what clears them
 //! ([`GoalGraspConfig::neighbour_clearance_m`]): a neighbour's box from one
-//! view can stop short of it. A long fruit's grasps closing along its length
+//! view can stop short of it. Grasps whose width leaves the fingers less than
+//! [`MIN_STROKE_ROOM_M`] of their stroke come after all the others: they
+//! cannot open their full margin wider than the box. A long fruit's grasps closing along its length
 //! are kept only where none across it is ([`family_sphere::LONG_FRUIT_RATIO`]).
 //!
 //! # Bad input
@@ -363,10 +365,12 @@ pub struct ObjectGrasps {
     pub class: String,
     /// Its shape family (`None` for the point-level baseline).
     pub family: Option<ShapeFamily>,
-    /// The grasps (scene frame), best first: those that clear the other
-    /// objects by [`GoalGraspConfig::neighbour_clearance_m`] before those
-    /// that do not, each group sorted by score (scores within
-    /// [`SCORE_RESOLUTION`] count as equal); never empty.
+    /// The grasps (scene frame), best first: those leaving the fingers
+    /// [`MIN_STROKE_ROOM_M`] of their stroke before those that do not; within
+    /// each, those that clear the other objects by
+    /// [`GoalGraspConfig::neighbour_clearance_m`] before those that do not,
+    /// each group sorted by score (scores within [`SCORE_RESOLUTION`] count
+    /// as equal); never empty.
     pub grasps: Vec<Grasp>,
     /// What each stage dropped.
     pub counts: RejectionCounts,
@@ -692,8 +696,20 @@ pub(crate) fn filter_and_score(
 /// generators put the rim's far side first, [`super::family_container::far_side_first`]).
 pub const SCORE_RESOLUTION: f64 = 1e-9;
 
-/// The scored grasps sorted best first (those clearing the neighbours by
-/// [`GoalGraspConfig::neighbour_clearance_m`] first, [`with_neighbour_clearance`]) and kept where the gripper sweeps
+/// A grasp whose width comes closer than this to the gripper's stroke is
+/// tried after every grasp with more room **(decision, beyond the thesis)**,
+/// metres: its fingers cannot open the full
+/// [`CollisionConfig::opening_margin_m`] wider than it, so a box a few
+/// millimetres short puts a finger on the object. RCV's box of a medicine box
+/// 92 mm long came 84.8 mm long; the pinch along that length, opened to the
+/// 85 mm stroke, scored above the pinches across its 23 and 49 mm edges and
+/// was tried first (seed 9365).
+pub const MIN_STROKE_ROOM_M: f64 = 0.005;
+
+/// The scored grasps sorted best first (those leaving the fingers
+/// [`MIN_STROKE_ROOM_M`] of their stroke first; within each group those
+/// clearing the neighbours by [`GoalGraspConfig::neighbour_clearance_m`]
+/// first, [`with_neighbour_clearance`]) and kept where the gripper sweeps
 /// through none of the `world`'s seen points and the arm reaches both
 /// the pre-grasp and the grasp, at most [`GoalGraspConfig::max_grasps`] of
 /// them; the rejected ones are counted. The seen points and inverse
@@ -726,25 +742,28 @@ fn reachable_best_first(
             counts.count(&Rejection::Unreachable);
         }
     };
-    // Those that do not clear the neighbours wait until every one that does has been tried;
-    // the clearance is only asked of grasps the limit may still take.
+    let (roomy, tight): (Vec<Grasp>, Vec<Grasp>) = scored.into_iter().partition(|g| gripper.stroke_m - g.width >= MIN_STROKE_ROOM_M);
+    // Those that do not clear the neighbours wait until every one of their group that does has
+    // been tried; the clearance is only asked of grasps the limit may still take.
     let clearance = world.filter(|_| config.neighbour_clearance_m > 0.0);
-    let mut close = Vec::new();
-    for grasp in scored {
-        if grasps.len() >= limit {
-            break;
+    for group in [roomy, tight] {
+        let mut close = Vec::new();
+        for grasp in group {
+            if grasps.len() >= limit {
+                break;
+            }
+            match clearance.map(|w| with_neighbour_clearance(&grasp, w, config)) {
+                Some(None) => close.push(grasp),
+                Some(Some(cleared)) => keep_if_clear_and_reachable(cleared, &mut grasps),
+                None => keep_if_clear_and_reachable(grasp, &mut grasps),
+            }
         }
-        match clearance.map(|w| with_neighbour_clearance(&grasp, w, config)) {
-            Some(None) => close.push(grasp),
-            Some(Some(cleared)) => keep_if_clear_and_reachable(cleared, &mut grasps),
-            None => keep_if_clear_and_reachable(grasp, &mut grasps),
+        for grasp in close {
+            if grasps.len() >= limit {
+                break;
+            }
+            keep_if_clear_and_reachable(grasp, &mut grasps);
         }
-    }
-    for grasp in close {
-        if grasps.len() >= limit {
-            break;
-        }
-        keep_if_clear_and_reachable(grasp, &mut grasps);
     }
     grasps
 }
@@ -1120,6 +1139,25 @@ mod tests {
         for grasp in &crowded.grasps {
             // No grasp enters from the +x face next to the wall.
             assert!(grasp.translation.x < 0.03 - 1e-9 || grasp.approach().x > -0.5);
+        }
+    }
+
+    #[test]
+    fn grasps_with_little_room_to_the_stroke_come_after_the_others() {
+        // A medicine box lying flat whose length leaves the fingers 2 mm of their 85 mm stroke.
+        let target = resting("medicine_box", 0.0, Vector3::new(0.083, 0.023, 0.05));
+        let found = object_grasps(std::slice::from_ref(&target), 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable)
+            .expect("graspable");
+        let stroke = GoalGraspConfig::default().collision.gripper.stroke_m;
+        let tight = |g: &Grasp| stroke - g.width < MIN_STROKE_ROOM_M;
+        let first_tight = found.grasps.iter().position(tight).expect("pinches along the length are kept");
+        assert!(first_tight > 0, "a pinch across a shorter edge comes first");
+        assert!(found.grasps[first_tight..].iter().all(tight), "every tight grasp after every roomy one");
+        // By score alone a pinch along the length would have come first.
+        let best_tight = found.grasps[first_tight..].iter().map(|g| g.score).fold(0.0, f64::max);
+        assert!(best_tight >= found.grasps[0].score - SCORE_RESOLUTION, "{best_tight} < {}", found.grasps[0].score);
+        for group in [&found.grasps[..first_tight], &found.grasps[first_tight..]] {
+            assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
         }
     }
 
