@@ -363,12 +363,17 @@ impl ObjectClass {
                     ],
                     40,
                 );
+                // The handle's outer side reaches the box's +x face at any height the handle is
+                // given, so the box is filled without stretching the body: a round handle capped at
+                // 0.35 h fell short of it, and fitting the mesh to its size made the body up to 10%
+                // wider along the handle than across.
                 let handle_reach = (size.x - 2.0 * r).max(0.015);
-                let minor = 0.006;
-                let major = (handle_reach - minor).max(0.01);
-                let handle = mesh::torus_arc(
-                    &Point3::new(r - 0.003, 0.0, h / 2.0),
-                    major.min(0.35 * h),
+                let (minor, attached_inside) = (0.006, 0.003);
+                let across = handle_reach + attached_inside - minor;
+                let handle = mesh::elliptical_tube_arc(
+                    &Point3::new(r - attached_inside, 0.0, h / 2.0),
+                    across,
+                    across.min(0.35 * h),
                     minor,
                     -FRAC_PI_2,
                     FRAC_PI_2,
@@ -531,6 +536,25 @@ mod tests {
             let m = class.mesh(&min, [200, 200, 200]);
             let full = PI * (min.y / 2.0).powi(2) * min.z;
             assert!(m.volume() < 0.6 * full, "{class:?}: {} vs {full}", m.volume());
+        }
+    }
+
+    #[test]
+    fn a_mugs_body_is_round_however_far_its_handle_reaches() {
+        let (min, max) = ObjectClass::Mug.size_range();
+        // The longest reach on the shortest mug, and the shortest on the tallest.
+        for size in [Vector3::new(max.x, min.y, min.z), Vector3::new(min.x, max.y, max.z)] {
+            let m = ObjectClass::Mug.mesh(&size, [200, 200, 200]);
+            let (lo, hi) = m.aabb();
+            assert!(((hi - lo) - size).norm() < 1e-9);
+            // Above the handle only the body: as wide along the handle as across it.
+            let top = hi.z - 0.05 * size.z;
+            let upper: Vec<&Point3<f64>> = m.positions.iter().filter(|p| p.z > top).collect();
+            let extent = |i: usize| {
+                let values = upper.iter().map(|p| p[i]);
+                values.clone().fold(f64::NEG_INFINITY, f64::max) - values.fold(f64::INFINITY, f64::min)
+            };
+            assert!((extent(0) - size.y).abs() < 1e-6 && (extent(1) - size.y).abs() < 1e-6, "{size:?}: {} x {}", extent(0), extent(1));
         }
     }
 

@@ -297,15 +297,15 @@ pub fn capsule(start: &Point3<f64>, end: &Point3<f64>, radius: f64, color: Rgb) 
     mesh
 }
 
-/// A torus arc in the x-z plane around the point `(centre_x, 0, centre_z)`:
-/// major radius `major`, tube radius `minor`, from angle `start` to `end`
-/// (radians, measured from +x towards +z). Used for mug handles.
-pub fn torus_arc(centre: &Point3<f64>, major: f64, minor: f64, start: f64, end: f64, color: Rgb) -> TriMesh {
+/// A tube of radius `minor` along an elliptical arc in the x-z plane around
+/// the point `centre`: semi-axes `along_x` and `along_z`, from angle `start`
+/// to `end` (radians, measured from +x towards +z). Used for mug handles.
+pub fn elliptical_tube_arc(centre: &Point3<f64>, along_x: f64, along_z: f64, minor: f64, start: f64, end: f64, color: Rgb) -> TriMesh {
     let steps = 16;
     let centreline: Vec<Point3<f64>> = (0..=steps)
         .map(|i| {
             let a = start + (end - start) * i as f64 / steps as f64;
-            centre + Vector3::new(major * a.cos(), 0.0, major * a.sin())
+            centre + Vector3::new(along_x * a.cos(), 0.0, along_z * a.sin())
         })
         .collect();
     swept_tube(&centreline, |_| minor, 10, color)
