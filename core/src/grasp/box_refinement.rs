@@ -154,7 +154,9 @@ pub fn refine_box_among(
         ShapeFamily::Sphere => fit_upright(&near, &frame, bbox, table, Band::Middle),
         ShapeFamily::Container => fit_upright(&near, &frame, bbox, table, Band::Rim),
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
-        ShapeFamily::Cylinder if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body),
+        ShapeFamily::Cylinder if stands_upright(bbox, &g) => {
+            fit_upright(&near, &frame, bbox, table, Band::Body).or_else(|| stood_on_the_table(bbox, &g, table, neighbours))
+        }
         ShapeFamily::Cylinder => fit_lying_round(&near, bbox, &g, table, LyingYaw::Box),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table, neighbours),
         ShapeFamily::Tool => fit_lying_round(&near, bbox, &g, table, LyingYaw::Points),
@@ -170,17 +172,51 @@ pub fn refine_box_among(
 /// lid (0.8).
 pub const BODY_BAND: (f64, f64) = (0.25, 0.65);
 
-/// Whether the box's longest edge is within [`UPRIGHT_TOLERANCE_DEG`] of `g`
-/// (a cylinder standing on its end).
+/// A cylinder's box whose two level edges are within this ratio of each
+/// other stands on its end whatever its height **(decision)**: seen from
+/// above its section is round. A lying cylinder's level edges are its length
+/// and its diameter, at least 1.2 times apart in the catalogue.
+pub const ROUND_TOP_RATIO: f64 = 1.1;
+
+/// Whether the box's edge nearest to `g` is within [`UPRIGHT_TOLERANCE_DEG`]
+/// of it and is either its longest edge or stands between two level edges
+/// within [`ROUND_TOP_RATIO`] of each other (a cylinder standing on its end).
+/// RCV's box of a pill bottle 66 mm tall whose lower part a neighbour hid
+/// came 40 mm tall and 39 and 40 mm wide: taken as lying, it was not refitted,
+/// and the grasp at its centre closed on the bottle's cap (seed 4094).
 fn stands_upright(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
-    let longest = bbox.size.imax();
-    bbox.rotation.matrix().column(longest).dot(g).abs() >= UPRIGHT_TOLERANCE_DEG.to_radians().cos()
+    let m = bbox.rotation.matrix();
+    let along_g = |i: usize| m.column(i).dot(g).abs();
+    let vertical = (0..3).max_by(|&a, &b| along_g(a).total_cmp(&along_g(b))).unwrap_or(0);
+    if along_g(vertical) < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
+        return false;
+    }
+    let [a, b] = [(vertical + 1) % 3, (vertical + 2) % 3];
+    vertical == bbox.size.imax() || bbox.size[a].max(bbox.size[b]) <= ROUND_TOP_RATIO * bbox.size[a].min(bbox.size[b])
 }
 
 /// A ring's axis (its box's shortest edge) within this angle of gravity
 /// counts as lying flat, degrees: a tape standing on its edge has its axis
 /// level, and RCV's box of a half-hidden ring can tilt by some degrees.
 pub const RING_FLAT_TOLERANCE_DEG: f64 = 30.0;
+
+/// Below a standing cylinder's box this far, a neighbour's box holds it up, metres.
+pub const HELD_UP_BY_M: f64 = 0.01;
+
+/// A standing cylinder's box whose body band holds too few points for a
+/// circle, grown down onto the table however high it floats **(decision,
+/// beyond the thesis)**, unless another detection's box lies under it
+/// ([`HELD_UP_BY_M`]): the points then start above the band, so a neighbour
+/// in front hides the cylinder's lower part, and nothing but the table holds
+/// it up. A pill bottle 66 mm tall seen over its top 31 mm was boxed 40 mm
+/// tall; the grasp at that box's centre closed on its cap (seed 4094).
+/// `None` where the box does not float or something lies under it.
+fn stood_on_the_table(bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane, neighbours: &[OrientedBox3]) -> Option<OrientedBox3> {
+    let gap = table.lowest_height_of_box(&bbox.pose(), &(bbox.size / 2.0));
+    let under = bbox.center + g * (table.height(&bbox.center) - gap / 2.0).max(0.0);
+    let held_up = neighbours.iter().any(|n| n.grown(HELD_UP_BY_M).contains(&under));
+    (gap > MAX_TABLE_GAP_M && !held_up).then(|| grown_down_to_table(bbox, g, table, f64::INFINITY))
+}
 
 /// Whether the box's shortest edge is within [`RING_FLAT_TOLERANCE_DEG`] of `g`.
 fn lies_flat(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
@@ -1021,6 +1057,11 @@ pub const MAX_TABLE_GAP_M: f64 = 0.02;
 /// by less than [`MAX_TABLE_GAP_M`] gets that axis extended down to the table;
 /// any other box is returned as it was.
 pub fn rest_on_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TablePlane) -> OrientedBox3 {
+    grown_down_to_table(bbox, gravity, table, MAX_TABLE_GAP_M)
+}
+
+/// [`rest_on_table`] for gaps up to `max_gap_m`.
+fn grown_down_to_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TablePlane, max_gap_m: f64) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
     let m = bbox.rotation.matrix();
     let Some((axis, cos)) = (0..3).map(|i| (i, m.column(i).dot(&g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
@@ -1030,7 +1071,7 @@ pub fn rest_on_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TableP
         return *bbox;
     }
     let gap = table.lowest_height_of_box(&bbox.pose(), &(bbox.size / 2.0));
-    if !(gap > 0.0 && gap < MAX_TABLE_GAP_M) {
+    if !(gap > 0.0 && gap < max_gap_m) {
         return *bbox;
     }
     // Grow along the axis by the gap measured along it, towards the table.
@@ -1492,6 +1533,56 @@ mod tests {
         // A box lying level over these standing points is implausible for them and kept.
         let lying = OrientedBox3 { size: Vector3::new(height, 0.07, 0.07), ..seen };
         assert_eq!(refine_box_with_points(&lying, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table())), lying);
+    }
+
+    /// A pill bottle standing on the table (camera y = 0.5) at depth 0.5:
+    /// radius 18.5 mm, a cap of 17 mm over 0.78 of its 66 mm, its top face;
+    /// only the part over `seen_from` seen (something in front hides the rest).
+    fn pill_bottle_seen_over_its_top(axis: &Point3<f64>, seen_from: f64) -> Vec<Point3<f64>> {
+        let (radius, cap, height) = (0.0185, 0.017, 0.066);
+        let mut points = Vec::new();
+        for i in 0..360 {
+            let a = std::f64::consts::TAU * i as f64 / 360.0;
+            let radial = Vector3::new(a.cos(), 0.0, a.sin());
+            for k in 0..=60 {
+                let up = seen_from + (height - seen_from) * k as f64 / 60.0;
+                let r = if up < 0.78 * height { radius } else { cap };
+                let p = axis - Vector3::y() * up + radial * r;
+                if radial.dot(&(Point3::origin() - p)) > 0.0 {
+                    points.push(p);
+                }
+            }
+            for k in 0..8 {
+                points.push(axis - Vector3::y() * height + radial * (cap * k as f64 / 8.0));
+            }
+        }
+        points
+    }
+
+    #[test]
+    fn a_standing_bottle_seen_only_over_its_top_is_stood_on_the_table_unless_something_holds_it_up() {
+        let axis = Point3::new(0.01, 0.5, 0.5);
+        // RCV's box of the part over 36 mm: 30 mm tall, 40 and 38 mm wide; its vertical edge is its shortest.
+        let seen = OrientedBox3 { center: axis - Vector3::y() * 0.051, size: Vector3::new(0.040, 0.030, 0.038), rotation: Rotation3::identity() };
+        let refine = |points: &[Point3<f64>], bbox: &OrientedBox3, neighbours: &[OrientedBox3]| {
+            refine_box_among(bbox, ShapeFamily::Cylinder, points, &Vector3::y(), Some(&table()), neighbours)
+        };
+        // Seen down into its body band (from 0.25 to 0.65 of 66 mm): the body's circle and the table give the box.
+        let over_36_mm = pill_bottle_seen_over_its_top(&axis, 0.036);
+        let fitted = refine(&over_36_mm, &seen, &[]);
+        assert!((fitted.size - Vector3::new(0.037, 0.066, 0.037)).abs().max() < 5e-4, "{:?}", fitted.size);
+        assert!((fitted.center - (axis - Vector3::y() * 0.033)).norm() < 5e-4, "{:?}", fitted.center);
+        // Seen only above its body band: RCV's section, stood on the table.
+        let over_45_mm = pill_bottle_seen_over_its_top(&axis, 0.045);
+        let stood = refine(&over_45_mm, &seen, &[]);
+        assert_eq!((stood.size.x, stood.size.z), (seen.size.x, seen.size.z), "its section as RCV boxed it");
+        assert!((stood.size.y - 0.066).abs() < 1e-9 && (stood.center.y - (0.5 - 0.033)).abs() < 1e-9, "{stood:?}");
+        // Standing on a book 35 mm thick, the same box is left where it is.
+        let book = OrientedBox3 { center: Point3::new(0.0, 0.5 - 0.0175, 0.5), size: Vector3::new(0.2, 0.035, 0.15), rotation: Rotation3::identity() };
+        assert_eq!(refine(&over_45_mm, &seen, &[book]), seen);
+        // A box whose level edges differ by more than a round top's is a lying cylinder's, not refitted as standing.
+        let lying = OrientedBox3 { size: Vector3::new(0.066, 0.030, 0.038), ..seen };
+        assert!(refine(&over_36_mm, &lying, &[]).size.y < 0.04);
     }
 
     #[test]
