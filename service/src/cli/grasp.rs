@@ -94,7 +94,8 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 /// points cut afresh from the frame where RCV refined their box
 /// ([`resegmented_points`]: the padded camera-image box's points in the final
 /// box, less a neighbour's) and the share of their outline that borders something
-/// nearer ([`SceneObject::hidden_outline`]), round objects' boxes completed on the unseen side,
+/// nearer ([`SceneObject::hidden_outline`]), a box RCV could not refine rebuilt from its
+/// points ([`unrefined_object_box`]), round objects' boxes completed on the unseen side,
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
@@ -112,17 +113,17 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
             // A box RCV refined takes its points afresh from the frame; one it could not keeps its frustum's.
             let points = if d.steps > 0 { resegmented_points(frame, d, &others) } else { detection_points(frame, d) };
             let hidden_outline = occluded_outline_fraction(&frame.depth_m, &d.pixels);
-            // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points.
+            // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points,
+            // then completed and refined as RCV's own (a half-hidden pill bottle's rebuilt box held only
+            // its seen half, 22 mm deep for 43 mm, seed 4067 of the occluded trials).
             let unrefined = (!d.converged && d.steps == 0)
                 .then(|| Unit::try_new(context.gravity, 1e-12))
                 .flatten()
                 .and_then(|down| unrefined_object_box(&points, &Point3::origin(), &down, context.table.as_ref()));
-            if let Some(rebuilt) = unrefined {
-                return SceneObject::new(d.class.clone(), d.score, rebuilt).with_points(points).with_hidden_outline(hidden_outline);
-            }
+            let detected = unrefined.unwrap_or(d.box_in_camera);
             let completed = ShapeFamily::of_class(&d.class)
                 .map(|family| {
-                    let symmetric = complete_symmetric_box(&d.box_in_camera, family, &Point3::origin(), &context.gravity);
+                    let symmetric = complete_symmetric_box(&detected, family, &Point3::origin(), &context.gravity);
                     // A box's footprint comes from its seen top, which an occluder cuts short.
                     let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let refined = if family == ShapeFamily::Box && top_hidden() {
@@ -139,7 +140,7 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                         _ => refined,
                     }
                 })
-                .unwrap_or(d.box_in_camera);
+                .unwrap_or(detected);
             SceneObject::new(d.class.clone(), d.score, completed).with_points(points).with_hidden_outline(hidden_outline)
         })
         .collect()
@@ -1014,6 +1015,36 @@ mod tests {
             let (across, true_across) = (footprint(&planned).1, footprint(&truth).1);
             assert!((across - true_across).abs() < 3.5e-3, "seed {seed}: {across} wide for a pen {true_across} wide");
         }
+    }
+
+    #[test]
+    fn a_detection_rcv_could_not_refine_is_rebuilt_from_its_points_then_completed_as_round() {
+        // A standing cylinder half hidden behind another.
+        let request = SceneRequest {
+            classes: vec![ObjectClass::SmallCylinder, ObjectClass::LargeCylinder],
+            target_occlusion: Some(0.5),
+            ..SceneRequest::new(12, 2)
+        };
+        let generated = generate(&request).expect("scene");
+        let scene = generated.scene.clone();
+        let base_from_camera = scene.camera.base_from_camera;
+        let context = scene_context(&base_from_camera, scene.table.height);
+        let mut perception = SimPerception::new(SimCell::new(scene.clone(), request.seed), rcv_config(None, Some(&base_from_camera)).expect("config"));
+        let perceived = perception.perceive(None).expect("perceives");
+        // The target's detection as one RCV could not refine: it keeps its frustum's points.
+        let target_class = scene.object(TARGET_ID).expect("target").class.name();
+        let found = perceived.detections.iter().find(|d| d.class == target_class).expect("the target is detected");
+        let detection = Detection3d { converged: false, steps: 0, ..found.clone() };
+        let down = Unit::new_normalize(context.gravity);
+        let points = detection_points(&perceived.frame, &detection);
+        let rebuilt = unrefined_object_box(&points, &Point3::origin(), &down, context.table.as_ref()).expect("rebuilt");
+        let planned = scene_objects(&perceived.frame, std::slice::from_ref(&detection), &context)[0].bbox;
+        let diameter = scene.object(TARGET_ID).expect("target").size.x;
+        let level = |b: &OrientedBox3| footprint(&OrientedBox3 { center: base_from_camera * b.center, rotation: base_from_camera.rotation.to_rotation_matrix() * b.rotation, ..*b });
+        // The points' own box holds the seen part of the cylinder; the planned one its whole section.
+        assert!(level(&rebuilt).1 < 0.75 * diameter, "{:?} for a cylinder {diameter} m across", level(&rebuilt));
+        let (long, short) = level(&planned);
+        assert!((long - diameter).abs() < 4e-3 && (short - diameter).abs() < 4e-3, "{long} x {short} for a cylinder {diameter} m across");
     }
 
     #[test]
