@@ -365,7 +365,7 @@ impl ObjectClass {
                 );
                 // The handle's outer side reaches the box's +x face at any height the handle is
                 // given, so the box is filled without stretching the body: a round handle capped at
-                // 0.35 h fell short of it, and fitting the mesh to its size made the body up to 10%
+                // 0.35 h fell short of it, and fitting the mesh to its size made the body up to 14%
                 // wider along the handle than across.
                 let handle_reach = (size.x - 2.0 * r).max(0.015);
                 let (minor, attached_inside) = (0.006, 0.003);
