@@ -30,7 +30,8 @@
 //!   came out 6-9 mm off and 6-15 mm small. About that centre an ellipse is
 //!   fitted to the band (the known centre makes the seen half as good as the
 //!   whole), its half axes no longer than the band's farthest point from
-//!   it, and its axes become the box's horizontal axes and edges.
+//!   it and at most [`MAX_FRUIT_ASPECT`] apart, and its axes become the
+//!   box's horizontal axes and edges.
 //! - **Container** (bowl, cup, mug): the points from [`RIM_BAND_BELOW_M`]
 //!   under the rim's height to [`RIM_BAND_M`] over it. A mug's handle sits
 //!   lower than its rim and is left out by the band. The first circle is
@@ -343,7 +344,7 @@ fn fit_upright(
             // No half axis reaches past the farthest point of the band: beyond the seen arcs the fit only extrapolates.
             let reach = centred.iter().map(|(x, y)| x.hypot(*y)).fold(0.0, f64::max);
             let (major, minor) = (major.min(reach), minor.min(reach));
-            if plausible(major, reference, ratio) && plausible(minor, reference, ratio) {
+            if plausible(major, reference, ratio) && minor * MAX_FRUIT_ASPECT >= major {
                 let m = frame.matrix();
                 let g = m.column(1).into_owned();
                 let e1 = m.column(0) * angle.cos() + m.column(2) * angle.sin();
@@ -354,6 +355,15 @@ fn fit_upright(
     }
     Some(OrientedBox3 { center, size: Vector3::new(2.0 * radius, top, 2.0 * radius), rotation: *frame })
 }
+
+/// A fruit's section ellipse whose major half axis is more than this times
+/// its minor one is not taken (the circle is) **(decision)**: a lemon is up
+/// to 1.7 times as long as it is wide in the catalogue. The minor half axis
+/// was held to the plausible ratio of the box's half extent, like the
+/// major, and RCV's box of a round fruit is completed to a cube of its
+/// longest edge, so a lemon 83 mm long and 53 mm wide was planned as a
+/// 73.5 mm ball (seed 9167).
+pub const MAX_FRUIT_ASPECT: f64 = 1.75;
 
 /// A curved fruit's long axis within this angle of level counts as lying on the table, degrees.
 pub const LYING_TOLERANCE_DEG: f64 = 20.0;
@@ -1215,10 +1225,16 @@ mod tests {
     /// axes 4.2 cm along a horizontal direction turned `yaw` from x, 2.8 cm
     /// across it and 2.8 cm up.
     fn seen_lemon(yaw: f64) -> (Point3<f64>, Vector3<f64>, Vec<Point3<f64>>) {
-        let centre = Point3::new(0.02, 0.5 - 0.028, 0.5);
+        seen_ellipsoid(yaw, (0.042, 0.028, 0.028))
+    }
+
+    /// The seen half of an ellipsoid with half axes `(a, b, c)` (long, across,
+    /// vertical) resting on the table (camera y = 0.5) at depth 0.5, its long
+    /// axis turned `yaw` from x.
+    fn seen_ellipsoid(yaw: f64, (a, b, c): (f64, f64, f64)) -> (Point3<f64>, Vector3<f64>, Vec<Point3<f64>>) {
+        let centre = Point3::new(0.02, 0.5 - c, 0.5);
         let long = Vector3::new(yaw.cos(), 0.0, yaw.sin());
         let across = Vector3::new(-yaw.sin(), 0.0, yaw.cos());
-        let (a, b, c) = (0.042, 0.028, 0.028);
         let mut points = Vec::new();
         for i in 0..120 {
             let polar = std::f64::consts::PI * (i as f64 + 0.5) / 120.0;
@@ -1372,6 +1388,16 @@ mod tests {
             let at = table_coords(&centre, &frame, &table());
             assert!((cx - at.x).hypot(cy - at.y) > 4e-3, "yaw {yaw_deg}: the circle's centre is off");
         }
+    }
+
+    #[test]
+    fn a_lemon_half_again_as_long_as_wide_keeps_its_ellipse_in_a_cube_shaped_box() {
+        // 84 x 50 x 50 mm, its box completed to a cube of its longest edge.
+        let (centre, long, points) = seen_ellipsoid(0.5, (0.042, 0.025, 0.025));
+        let seen = OrientedBox3 { center: centre + Vector3::new(0.003, 0.0, 0.004), size: Vector3::repeat(0.084), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), Some(&table()));
+        assert!((done.size - Vector3::new(0.084, 0.05, 0.05)).abs().max() < 3e-3, "{:?}", done.size);
+        assert!(done.rotation.matrix().column(0).dot(&long).abs() > 3f64.to_radians().cos());
     }
 
     #[test]
