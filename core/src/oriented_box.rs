@@ -49,6 +49,16 @@ impl OrientedBox3 {
         self.size.x * self.size.y * self.size.z
     }
 
+    /// The same box expressed in another frame: `to_from_this` maps the frame
+    /// the box is expressed in to the new one (its size is kept).
+    pub fn transformed(&self, to_from_this: &Isometry3<f64>) -> OrientedBox3 {
+        OrientedBox3 {
+            center: to_from_this * self.center,
+            size: self.size,
+            rotation: to_from_this.rotation.to_rotation_matrix() * self.rotation,
+        }
+    }
+
     /// The same box with every face moved out by `margin_m` (in by a negative one).
     pub fn grown(&self, margin_m: f64) -> OrientedBox3 {
         OrientedBox3 { size: self.size.add_scalar(2.0 * margin_m), ..*self }
@@ -92,6 +102,18 @@ mod tests {
         assert!((b.volume() - 48.0).abs() < 1e-12);
         // The pose maps the box's own corner (1, 2, 3) to the same place.
         assert!((b.pose() * Point3::new(1.0, 2.0, 3.0) - c).norm() < 1e-12);
+    }
+
+    #[test]
+    fn a_transformed_box_has_the_transformed_pose_and_corners() {
+        let b = turned_box();
+        let to_from_this = Isometry3::new(Vector3::new(0.5, -2.0, 1.0), Vector3::new(0.3, -0.2, 0.7));
+        let t = b.transformed(&to_from_this);
+        assert_eq!(t.size, b.size);
+        assert!((t.pose().to_homogeneous() - (to_from_this * b.pose()).to_homogeneous()).abs().max() < 1e-12);
+        for (moved, corner) in t.corners().iter().zip(b.corners()) {
+            assert!((moved - to_from_this * corner).norm() < 1e-12);
+        }
     }
 
     #[test]

@@ -1532,23 +1532,14 @@ mod tests {
         // body radius 35 mm up to 0.68 of its 21 cm, a neck of 15 mm above,
         // the points seen from the camera at the origin with 1 mm of depth
         // noise, and its lower 40% hidden behind something in front.
-        let (radius, neck, height) = (0.035, 0.015, 0.21);
+        let (radius, height) = (0.035, 0.21);
         let axis = Point3::new(-0.02, 0.5, 0.5);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let noise = Normal::new(0.0, 0.001).expect("a spread");
-        let mut points = Vec::new();
-        for i in 0..360 {
-            let a = std::f64::consts::TAU * i as f64 / 360.0;
-            let radial = Vector3::new(a.cos(), 0.0, a.sin());
-            for k in 0..=105 {
-                let up = height * k as f64 / 105.0;
-                let r = if up < 0.68 * height { radius } else { neck };
-                let p = axis - Vector3::y() * up + radial * r;
-                if up >= 0.4 * height && radial.dot(&(Point3::origin() - p)) > 0.0 {
-                    points.push(p + p.coords.normalize() * noise.sample(&mut rng));
-                }
-            }
-        }
+        let points: Vec<Point3<f64>> = seen_bottle_side(&axis, (radius, 0.68, 0.015), height, 105, 0.4 * height)
+            .into_iter()
+            .map(|p| p + p.coords.normalize() * noise.sample(&mut rng))
+            .collect();
         // RCV's box: 7 mm too narrow and 8 mm towards the camera.
         let seen = OrientedBox3 { center: axis + Vector3::new(0.0, -height / 2.0, -0.008), size: Vector3::new(0.063, height, 0.063), rotation: Rotation3::identity() };
         let done = refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
@@ -1561,26 +1552,38 @@ mod tests {
         assert_eq!(refine_box_with_points(&lying, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table())), lying);
     }
 
-    /// A pill bottle standing on the table (camera y = 0.5) at depth 0.5:
-    /// radius 18.5 mm, a cap of 17 mm over 0.78 of its 66 mm, its top face;
-    /// only the part over `seen_from` seen (something in front hides the rest).
-    fn pill_bottle_seen_over_its_top(axis: &Point3<f64>, seen_from: f64) -> Vec<Point3<f64>> {
-        let (radius, cap, height) = (0.0185, 0.017, 0.066);
+    /// The side of a bottle standing on the table (camera y = 0.5) with its
+    /// foot at `axis`: radius `radius` up to `shoulder` of its `height`,
+    /// `neck` above, on 360 azimuths and `rows` + 1 heights; only the points
+    /// facing the camera at the origin, from `seen_from` up (something in
+    /// front hides the rest).
+    fn seen_bottle_side(axis: &Point3<f64>, (radius, shoulder, neck): (f64, f64, f64), height: f64, rows: usize, seen_from: f64) -> Vec<Point3<f64>> {
         let mut points = Vec::new();
         for i in 0..360 {
             let a = std::f64::consts::TAU * i as f64 / 360.0;
             let radial = Vector3::new(a.cos(), 0.0, a.sin());
-            for k in 0..=60 {
-                let up = seen_from + (height - seen_from) * k as f64 / 60.0;
-                let r = if up < 0.78 * height { radius } else { cap };
+            for k in 0..=rows {
+                let up = height * k as f64 / rows as f64;
+                let r = if up < shoulder * height { radius } else { neck };
                 let p = axis - Vector3::y() * up + radial * r;
-                if radial.dot(&(Point3::origin() - p)) > 0.0 {
+                if up >= seen_from && radial.dot(&(Point3::origin() - p)) > 0.0 {
                     points.push(p);
                 }
             }
-            for k in 0..8 {
-                points.push(axis - Vector3::y() * height + radial * (cap * k as f64 / 8.0));
-            }
+        }
+        points
+    }
+
+    /// A pill bottle standing on the table at depth 0.5: radius 18.5 mm, a
+    /// cap of 17 mm over 0.78 of its 66 mm and its top face; only the part
+    /// over `seen_from` seen ([`seen_bottle_side`]).
+    fn pill_bottle_seen_over_its_top(axis: &Point3<f64>, seen_from: f64) -> Vec<Point3<f64>> {
+        let (cap, height) = (0.017, 0.066);
+        let mut points = seen_bottle_side(axis, (0.0185, 0.78, cap), height, 120, seen_from);
+        for i in 0..360 {
+            let a = std::f64::consts::TAU * i as f64 / 360.0;
+            let radial = Vector3::new(a.cos(), 0.0, a.sin());
+            points.extend((0..8).map(|k| axis - Vector3::y() * height + radial * (cap * k as f64 / 8.0)));
         }
         points
     }

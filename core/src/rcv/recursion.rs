@@ -546,7 +546,7 @@ impl Rcv<'_> {
             used_side.push(j);
             let start = Instant::now();
             let box_in_frame = cross_view_box(front, &front_found[i].bbox, side, &side_found[j].bbox);
-            let box_in_camera = to_camera(camera_from_frame0, &box_in_frame);
+            let box_in_camera = box_in_frame.transformed(camera_from_frame0);
             let inside = segment(&points, &box_in_camera, config.segmentation_margin_m);
             timings.boxes_ms += ms_since(start);
             let track = Track {
@@ -599,7 +599,7 @@ impl Rcv<'_> {
         };
         // e-f. Cross-view box, segmentation.
         let start = Instant::now();
-        let box_in_camera = to_camera(&camera_from_next, &cross_view_box(front, &front_det.bbox, side, &side_det.bbox));
+        let box_in_camera = cross_view_box(front, &front_det.bbox, side, &side_det.bbox).transformed(&camera_from_next);
         let inside = segment(&track.points, &box_in_camera, config.segmentation_margin_m);
         // g. Convergence.
         let axes_turn = axes_turn_deg(&track.camera_from_frame, &camera_from_next);
@@ -711,16 +711,8 @@ fn render_views(
     render_pseudo_views(&view_points, config)
 }
 
-fn to_camera(camera_from_frame: &Isometry3<f64>, box_in_frame: &OrientedBox3) -> OrientedBox3 {
-    OrientedBox3 {
-        center: camera_from_frame * box_in_frame.center,
-        size: box_in_frame.size,
-        rotation: camera_from_frame.rotation.to_rotation_matrix() * box_in_frame.rotation,
-    }
-}
-
 fn to_frame(camera_from_frame: &Isometry3<f64>, box_in_camera: &OrientedBox3) -> OrientedBox3 {
-    to_camera(&camera_from_frame.inverse(), box_in_camera)
+    box_in_camera.transformed(&camera_from_frame.inverse())
 }
 
 /// The 2D box, in a view's pixels, around a 3D box given in the view's frame.

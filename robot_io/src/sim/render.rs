@@ -474,7 +474,7 @@ fn ground_truth(scene: &Scene, time_s: f64, drawables: &[Drawable], buffers: &Bu
                 None => continue,
             }
         };
-        let box_in_camera = transform_box(&camera_from_base, &box_in_base);
+        let box_in_camera = box_in_base.transformed(&camera_from_base);
         objects.push(ObjectTruth {
             id: d.instance,
             class,
@@ -501,14 +501,6 @@ fn hand_box(base_from_hand: &Isometry3<f64>) -> OrientedBox3 {
     }
 }
 
-/// A box expressed in another frame: `b_from_a * box_in_a`.
-pub fn transform_box(b_from_a: &Isometry3<f64>, box_in_a: &OrientedBox3) -> OrientedBox3 {
-    OrientedBox3 {
-        center: b_from_a * box_in_a.center,
-        size: box_in_a.size,
-        rotation: b_from_a.rotation.to_rotation_matrix() * box_in_a.rotation,
-    }
-}
 
 #[cfg(test)]
 mod tests {

@@ -976,13 +976,7 @@ mod tests {
                 d(a.1).total_cmp(&d(b.1))
             })
             .expect("the target is detected");
-        let planned = objects[index].bbox;
-        let planned_in_base = OrientedBox3 {
-            center: base_from_camera * planned.center,
-            size: planned.size,
-            rotation: base_from_camera.rotation.to_rotation_matrix() * planned.rotation,
-        };
-        ((planned_in_base, target.box_in_base()), perceived.detections[index].clone())
+        ((objects[index].bbox.transformed(&base_from_camera), target.box_in_base()), perceived.detections[index].clone())
     }
 
     /// The box's horizontal edges, longest first.
@@ -1040,7 +1034,7 @@ mod tests {
         let rebuilt = unrefined_object_box(&points, &Point3::origin(), &down, context.table.as_ref()).expect("rebuilt");
         let planned = scene_objects(&perceived.frame, std::slice::from_ref(&detection), &context)[0].bbox;
         let diameter = scene.object(TARGET_ID).expect("target").size.x;
-        let level = |b: &OrientedBox3| footprint(&OrientedBox3 { center: base_from_camera * b.center, rotation: base_from_camera.rotation.to_rotation_matrix() * b.rotation, ..*b });
+        let level = |b: &OrientedBox3| footprint(&b.transformed(&base_from_camera));
         // The points' own box holds the seen part of the cylinder; the planned one its whole section.
         assert!(level(&rebuilt).1 < 0.75 * diameter, "{:?} for a cylinder {diameter} m across", level(&rebuilt));
         let (long, short) = level(&planned);

@@ -16,7 +16,7 @@ use anyhow::Context;
 use handover_core::draw::draw_box_3d;
 use handover_core::grasp::{Grasp, GraspRecord, ObjectGrasps};
 use handover_core::gripper_geometry::XARM_GRIPPER;
-use handover_core::oriented_box::{BoxRecord, OrientedBox3};
+use handover_core::oriented_box::BoxRecord;
 use handover_core::rcv::recursion::{Detection3d, RcvConfig};
 use nalgebra::{Isometry3, Translation3};
 use robot_io::arm::MotionLimits;
@@ -843,7 +843,7 @@ impl Worker {
             .detections
             .iter()
             .map(|d| {
-                let in_base = box_in_base(&d.box_in_camera, &base_from_camera);
+                let in_base = d.box_in_camera.transformed(&base_from_camera);
                 let mut value = serde_json::to_value(BoxRecord::from(&in_base)).unwrap_or_default();
                 if let Some(object) = value.as_object_mut() {
                     object.insert("class".into(), d.class.clone().into());
@@ -856,21 +856,13 @@ impl Worker {
             .unwrap_or(&[])
             .iter()
             .take(10)
-            .map(|g| {
-                let rotation = base_from_camera.rotation.to_rotation_matrix() * g.rotation;
-                let in_base = Grasp { rotation, translation: base_from_camera * g.translation, ..*g };
-                serde_json::to_value(GraspRecord::from(in_base)).unwrap_or_default()
-            })
+            .map(|g| serde_json::to_value(GraspRecord::from(g.transformed(&base_from_camera))).unwrap_or_default())
             .collect();
         let mut view = self.context.view.lock().unwrap_or_else(|p| p.into_inner());
         *view = RobotView { annotated_png: annotated, camera_png: plain, points, boxes, grasps };
     }
 }
 
-/// The box in the base frame.
-fn box_in_base(b: &OrientedBox3, base_from_camera: &Isometry3<f64>) -> OrientedBox3 {
-    OrientedBox3 { center: base_from_camera * b.center, size: b.size, rotation: base_from_camera.rotation.to_rotation_matrix() * b.rotation }
-}
 
 /// Where the carry to the platform at `platform` (x, y) ends: above it at `held`'s height, with
 /// its rotation.
