@@ -65,8 +65,10 @@
 //!   long box's, and the box around it is then wider than the object. The
 //!   seen top covers the footprint only when nothing hides part of it, so the
 //!   caller refits a box only where its outline in the image borders nothing
-//!   nearer ([`crate::occlusion`]); where it does, the caller may take the
-//!   box's longer level side as cut short ([`lengthen_hidden_side`]).
+//!   nearer ([`crate::occlusion`]); where it does, the caller may turn the
+//!   box to the seen footprint's yaw, its sides those of the rectangle it
+//!   bounds ([`turned_to_seen_footprint`]), and take the box's longer level
+//!   side as cut short ([`lengthen_hidden_side`]).
 //!
 //! - **Tool** lying on the table (pen, screwdriver): its yaw, length and
 //!   round section from its points (`fit_lying_round`).
@@ -1053,6 +1055,60 @@ pub fn lengthen_hidden_side(bbox: &OrientedBox3, gravity: &Vector3<f64>, at_leas
     OrientedBox3 { size, ..*bbox }
 }
 
+/// [`turned_to_seen_footprint`] turns a box at least this far, degrees: a
+/// smaller turn is within the footprint's own error.
+pub const MIN_FOOTPRINT_TURN_DEG: f64 = 3.0;
+/// [`turned_to_seen_footprint`] turns a box at most this far, degrees: the
+/// sides of a rectangle its bounding box holds are found from the bounding
+/// box's sides only while the two sides' weights (cos^2 - sin^2 of the
+/// turn) stay well apart.
+pub const MAX_FOOTPRINT_TURN_DEG: f64 = 30.0;
+
+/// A box-shaped object partly hidden by something nearer, its box turned to
+/// the yaw of `seen`, the footprint its seen top gives ([`refine_box_among`])
+/// **(decision, beyond the thesis)**. The seen top is cut short where the
+/// object is hidden, so its sides are only the least the object's can be;
+/// its yaw holds wherever two of its edges are seen. RCV's box bounds the
+/// object in a frame that can be turned from it: a phone 148 x 71 mm half
+/// hidden behind a large cylinder came 162 x 105 mm, 13 degrees off its
+/// yaw, too wide for the 85 mm stroke (seed 4054 of the occluded trials).
+/// Taken as the bounding box of a rectangle turned by the yaw difference t,
+/// its level sides A and B give the rectangle's (A cos t - B sin t) / (cos^2 t - sin^2 t)
+/// and (B cos t - A sin t) / (cos^2 t - sin^2 t): here 149 x 73 mm. The
+/// turned box keeps `bbox`'s centre and height, and each level side at
+/// least as long as `seen`'s. A turn under [`MIN_FOOTPRINT_TURN_DEG`] or
+/// over [`MAX_FOOTPRINT_TURN_DEG`], a box not standing on a face (fewer than
+/// two level edges), or sides that come out not positive leave `bbox` as it was.
+pub fn turned_to_seen_footprint(bbox: &OrientedBox3, seen: &OrientedBox3, gravity: &Vector3<f64>) -> OrientedBox3 {
+    let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
+    let level = |b: &OrientedBox3| -> Option<[usize; 2]> {
+        let m = b.rotation.matrix();
+        let level: Vec<usize> = (0..3).filter(|i| m.column(*i).dot(&g).abs() < std::f64::consts::FRAC_1_SQRT_2).collect();
+        (level.len() == 2).then(|| [level[0], level[1]])
+    };
+    let (Some([a, b]), Some([u, v])) = (level(bbox), level(seen)) else { return *bbox };
+    let (box_axes, seen_axes) = (bbox.rotation.matrix(), seen.rotation.matrix());
+    let along_u = seen_axes.column(u);
+    let (on_a, on_b) = (along_u.dot(&box_axes.column(a)).abs(), along_u.dot(&box_axes.column(b)).abs());
+    // The box's side nearer to the footprint's u, and the turn between them.
+    let (side_u, side_v) = if on_a >= on_b { (bbox.size[a], bbox.size[b]) } else { (bbox.size[b], bbox.size[a]) };
+    let (cos, sin) = (on_a.max(on_b), on_a.min(on_b));
+    let turn = sin.atan2(cos);
+    if turn < MIN_FOOTPRINT_TURN_DEG.to_radians() || turn > MAX_FOOTPRINT_TURN_DEG.to_radians() {
+        return *bbox;
+    }
+    let weight = cos * cos - sin * sin;
+    let (length_u, length_v) = ((side_u * cos - side_v * sin) / weight, (side_v * cos - side_u * sin) / weight);
+    if !(length_u > 0.0 && length_v > 0.0) {
+        return *bbox;
+    }
+    let mut size = seen.size;
+    size[u] = length_u.max(seen.size[u]);
+    size[v] = length_v.max(seen.size[v]);
+    size[3 - u - v] = bbox.size[3 - a - b];
+    OrientedBox3 { center: bbox.center, size, rotation: seen.rotation }
+}
+
 /// A box axis within this angle of gravity counts as vertical for [`rest_on_table`], degrees.
 pub const UPRIGHT_TOLERANCE_DEG: f64 = 10.0;
 /// [`rest_on_table`] closes gaps up to this size under a box, metres; a larger
@@ -1704,6 +1760,46 @@ mod tests {
         let long = OrientedBox3 { size: Vector3::new(0.12, 0.025, 0.056), ..seen };
         assert_eq!(lengthen_hidden_side(&long, &Vector3::y(), 0.1), long);
         assert_eq!(lengthen_hidden_side(&seen, &Vector3::zeros(), 0.1), seen);
+    }
+
+    #[test]
+    fn a_half_hidden_phones_box_is_turned_to_its_seen_footprint() {
+        // A phone 148 x 9 x 71 mm lying flat (gravity +y), its long side 0.3 rad from the camera's x.
+        let (yaw, off) = (0.3, 13f64.to_radians());
+        let true_axes = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw);
+        let center = Point3::new(0.02, 0.4, 0.6);
+        let (length, width) = (0.148, 0.071);
+        // RCV's box: the phone's bounding box in a frame 13 degrees off its yaw (corners projected).
+        let box_axes = Rotation3::from_axis_angle(&Vector3::y_axis(), yaw - off);
+        let corners: Vec<Vector3<f64>> = [(-1.0, -1.0), (-1.0, 1.0), (1.0, -1.0), (1.0, 1.0)]
+            .iter()
+            .map(|(i, k)| true_axes * Vector3::new(i * length / 2.0, 0.0, k * width / 2.0))
+            .collect();
+        let side = |axis: Vector3<f64>| 2.0 * corners.iter().map(|c| c.dot(&axis).abs()).fold(0.0, f64::max);
+        let rcv = OrientedBox3 {
+            center,
+            size: Vector3::new(side(box_axes * Vector3::x()), 0.009, side(box_axes * Vector3::z())),
+            rotation: box_axes,
+        };
+        assert!(rcv.size.z > 0.085, "too wide for the stroke as RCV gave it: {:?}", rcv.size);
+        // The seen top: the true yaw, cut short along the length.
+        let seen = OrientedBox3 { center: Point3::new(0.05, 0.4, 0.61), size: Vector3::new(0.09, 0.008, 0.07), rotation: true_axes };
+        let turned = turned_to_seen_footprint(&rcv, &seen, &Vector3::y());
+        assert!((turned.size - Vector3::new(length, 0.009, width)).norm() < 1e-9, "{:?}", turned.size);
+        assert_eq!((turned.center, turned.rotation), (center, true_axes), "RCV's centre, the footprint's yaw");
+        // Hand-computed: 162 x 105 mm turned 13 degrees bounds 149.4 x 73.3 mm.
+        let wide = OrientedBox3 { size: Vector3::new(0.162, 0.016, 0.105), ..rcv };
+        let done = turned_to_seen_footprint(&wide, &seen, &Vector3::y());
+        assert!((done.size.x - 0.1494).abs() < 1e-4 && (done.size.z - 0.0733).abs() < 1e-4, "{:?}", done.size);
+        // A seen side longer than the one found is kept.
+        let long_seen = OrientedBox3 { size: Vector3::new(0.155, 0.008, 0.07), ..seen };
+        assert!((turned_to_seen_footprint(&rcv, &long_seen, &Vector3::y()).size.x - 0.155).abs() < 1e-12);
+        // Turned less than 3 or more than 30 degrees, or no gravity: as it was.
+        for turn in [0.02, 0.6] {
+            let other = OrientedBox3 { rotation: Rotation3::from_axis_angle(&Vector3::y_axis(), yaw - turn), ..rcv };
+            assert_eq!(turned_to_seen_footprint(&other, &seen, &Vector3::y()), other, "turn {turn} rad");
+        }
+        assert_eq!(turned_to_seen_footprint(&rcv, &seen, &Vector3::zeros()), rcv);
     }
 
     #[test]

@@ -11,7 +11,7 @@ use handover_core::grasp::{
     antipodal_object_grasps,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
-use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table};
+use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table, turned_to_seen_footprint};
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::unrefined_object_box;
 use handover_core::gripper_geometry::XARM_GRIPPER;
@@ -99,7 +99,8 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
-/// (where more does, their longer level side taken as at least
+/// (where more does, turned to their seen footprint's yaw,
+/// [`turned_to_seen_footprint`], and their longer level side taken as at least
 /// [`HIDDEN_SIDE_AT_LEAST_M`]),
 /// and every upright box but a curved object's grown down onto the table
 /// when it floats just above it ([`rest_on_table`]).
@@ -127,7 +128,10 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     // A box's footprint comes from its seen top, which an occluder cuts short.
                     let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let refined = if family == ShapeFamily::Box && top_hidden() {
-                        lengthen_hidden_side(&symmetric, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
+                        // The seen top gives the yaw, not the sides.
+                        let seen = refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others);
+                        let turned = turned_to_seen_footprint(&symmetric, &seen, &context.gravity);
+                        lengthen_hidden_side(&turned, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
                     } else {
                         refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others)
                     };
