@@ -242,12 +242,17 @@ fn upright_frame(bbox: &OrientedBox3, g: &Vector3<f64>) -> Rotation3<f64> {
     Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[u, *g, u.cross(g)]))
 }
 
+/// The box's axes within 45 degrees of level (`g` a unit vector along gravity).
+fn level_axes(bbox: &OrientedBox3, g: &Vector3<f64>) -> Vec<usize> {
+    let m = bbox.rotation.matrix();
+    (0..3).filter(|i| m.column(*i).dot(g).abs() < std::f64::consts::FRAC_1_SQRT_2).collect()
+}
+
 /// Half the largest edge of the box across gravity.
 fn horizontal_half_extent(bbox: &OrientedBox3, frame: &Rotation3<f64>) -> f64 {
     let g = frame.matrix().column(1).into_owned();
-    let m = bbox.rotation.matrix();
-    (0..3)
-        .filter(|i| m.column(*i).dot(&g).abs() < std::f64::consts::FRAC_1_SQRT_2)
+    level_axes(bbox, &g)
+        .into_iter()
         .map(|i| bbox.size[i] / 2.0)
         .fold(0.0, f64::max)
         .max(bbox.size.min() / 2.0)
@@ -1044,8 +1049,7 @@ fn gauss_newton_circle(points: &[(f64, f64)], start: (f64, f64, f64)) -> (f64, f
 /// `at_least_m`, or that has no side across gravity, is returned as it was.
 pub fn lengthen_hidden_side(bbox: &OrientedBox3, gravity: &Vector3<f64>, at_least_m: f64) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
-    let m = bbox.rotation.matrix();
-    let horizontal: Vec<usize> = (0..3).filter(|i| m.column(*i).dot(&g).abs() < std::f64::consts::FRAC_1_SQRT_2).collect();
+    let horizontal = level_axes(bbox, &g);
     let Some(&longer) = horizontal.iter().max_by(|a, b| bbox.size[**a].total_cmp(&bbox.size[**b])) else { return *bbox };
     if horizontal.len() < 2 || bbox.size[longer] >= at_least_m {
         return *bbox;
@@ -1059,9 +1063,9 @@ pub fn lengthen_hidden_side(bbox: &OrientedBox3, gravity: &Vector3<f64>, at_leas
 /// smaller turn is within the footprint's own error.
 pub const MIN_FOOTPRINT_TURN_DEG: f64 = 3.0;
 /// [`turned_to_seen_footprint`] turns a box at most this far, degrees: the
-/// sides of a rectangle its bounding box holds are found from the bounding
-/// box's sides only while the two sides' weights (cos^2 - sin^2 of the
-/// turn) stay well apart.
+/// sides of the rectangle a bounding box holds are divided by
+/// cos^2 t - sin^2 t of the turn t, which falls to 0.5 at 30 degrees and to 0
+/// at 45, where the sides can no longer be told apart.
 pub const MAX_FOOTPRINT_TURN_DEG: f64 = 30.0;
 
 /// A box-shaped object partly hidden by something nearer, its box turned to
@@ -1081,12 +1085,8 @@ pub const MAX_FOOTPRINT_TURN_DEG: f64 = 30.0;
 /// two level edges), or sides that come out not positive leave `bbox` as it was.
 pub fn turned_to_seen_footprint(bbox: &OrientedBox3, seen: &OrientedBox3, gravity: &Vector3<f64>) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
-    let level = |b: &OrientedBox3| -> Option<[usize; 2]> {
-        let m = b.rotation.matrix();
-        let level: Vec<usize> = (0..3).filter(|i| m.column(*i).dot(&g).abs() < std::f64::consts::FRAC_1_SQRT_2).collect();
-        (level.len() == 2).then(|| [level[0], level[1]])
-    };
-    let (Some([a, b]), Some([u, v])) = (level(bbox), level(seen)) else { return *bbox };
+    let level_pair = |b: &OrientedBox3| <[usize; 2]>::try_from(level_axes(b, &g)).ok();
+    let (Some([a, b]), Some([u, v])) = (level_pair(bbox), level_pair(seen)) else { return *bbox };
     let (box_axes, seen_axes) = (bbox.rotation.matrix(), seen.rotation.matrix());
     let along_u = seen_axes.column(u);
     let (on_a, on_b) = (along_u.dot(&box_axes.column(a)).abs(), along_u.dot(&box_axes.column(b)).abs());

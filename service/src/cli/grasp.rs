@@ -127,13 +127,13 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     let symmetric = complete_symmetric_box(&detected, family, &Point3::origin(), &context.gravity);
                     // A box's footprint comes from its seen top, which an occluder cuts short.
                     let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
+                    let fitted = refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others);
                     let refined = if family == ShapeFamily::Box && top_hidden() {
                         // The seen top gives the yaw, not the sides.
-                        let seen = refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others);
-                        let turned = turned_to_seen_footprint(&symmetric, &seen, &context.gravity);
+                        let turned = turned_to_seen_footprint(&symmetric, &fitted, &context.gravity);
                         lengthen_hidden_side(&turned, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
                     } else {
-                        refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others)
+                        fitted
                     };
                     // Curved objects' level boxes are not grown to the table:
                     // their generator fits the points inside the box, and a box
