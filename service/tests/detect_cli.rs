@@ -63,6 +63,12 @@ fn eval_detect_scores_rcv_against_the_pca_baseline_and_annotate_labels_frames() 
     assert_eq!(methods[2]["method"], "rcv+completion");
     assert!(map(&methods[2]) > 0.8, "{}", methods[2]);
     assert!(!methods[2]["per_class_matched_iou"].as_object().expect("per-class IoU").is_empty());
+    // Every class absent from a scene is asked for once there; the simulator's labels name nothing absent.
+    let requests = &report["requests"];
+    let count = |key: &str| requests[key].as_u64().expect("count");
+    assert!(count("absent") >= 4 * (22 - 8), "{requests}");
+    assert_eq!((count("absent_found"), count("absent_found_last_resort")), (0, 0), "{requests}");
+    assert!(table.contains("absent from the scene: 0 of"), "{table}");
 
     let labels = dir.path().join("labels");
     let said = ok(&handover(&["annotate", "--detector", "ground-truth", "--frames", scenes.to_str().expect("utf-8"), "--out", labels.to_str().expect("utf-8")]));

@@ -2,6 +2,7 @@
 
 mod common;
 use common::*;
+use std::path::Path;
 
 #[test]
 fn grasp_writes_scored_grasps_with_tool_poses_and_explains_an_absent_target() {
@@ -72,4 +73,38 @@ fn grasp_trials_retry_a_failed_grasp_and_run_with_the_shipped_detectors() {
         assert!((0..=3).contains(&attempts), "{t}");
         assert!(t["success"].as_bool().expect("bool") || t["failure"].is_string(), "a failed trial says why: {t}");
     }
+}
+
+#[test]
+fn grasp_trials_find_a_faint_half_hidden_target_by_the_last_resort_and_take_rcv_thresholds_from_a_file() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // Seed 4012 at 50% occlusion: an apple half hidden behind a pill bottle, which the camera model
+    // scores about 0.02 as an apple, under `min_requested_score` (0.05), and names nothing else.
+    let trial = |config: Option<&Path>| -> serde_json::Value {
+        let json = dir.path().join("trial.json");
+        let mut args = vec!["sim", "grasp-trials", "--trials", "1", "--seed", "4012", "--occlusion", "0.5", "--detector", "onnx"];
+        args.extend(["--json", json.to_str().expect("utf-8")]);
+        if let Some(path) = config {
+            args.extend(["--rcv-config", path.to_str().expect("utf-8")]);
+        }
+        ok(&handover(&args));
+        let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).expect("read")).expect("json");
+        report["trials"][0].clone()
+    };
+    let not_detected = |t: &serde_json::Value| t["failure"].as_str().is_some_and(|f| f.contains("no detection of the requested class"));
+    let found = trial(None);
+    assert_eq!(found["class"], "apple", "{found}");
+    assert!(!not_detected(&found) && found["grasps"].as_u64().expect("grasps") > 0, "the last resort finds the apple: {found}");
+    // The last resort off (its floor at `min_requested_score`): the apple is not found.
+    let off = dir.path().join("off.json");
+    std::fs::write(&off, r#"{"min_unexplained_requested_score": 0.05}"#).expect("write");
+    let missed = trial(Some(&off));
+    assert!(not_detected(&missed), "{missed}");
+    // A bad file is named before any scene is made.
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"min_score": "high"}"#).expect("write");
+    let result = handover(&["sim", "grasp-trials", "--trials", "1", "--rcv-config", bad.to_str().expect("utf-8")]);
+    assert!(!result.status.success());
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(stderr.contains("bad.json") && !stderr.contains("panicked"), "{stderr}");
 }

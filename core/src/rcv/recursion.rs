@@ -71,6 +71,33 @@ pub struct RcvConfig {
     /// times (2.8%), 0.1 9 times (1.3%); the service says when it fetches
     /// an object it is not sure of. Above 1 it finds nothing more.
     pub min_requested_score: f64,
+    /// **(decision, beyond the thesis)** The last resort for a requested
+    /// class none of whose camera detections reaches `min_requested_score`:
+    /// its best detection down to this score, unless a confident detection
+    /// of another class explains the same pixels (`explaining_score`,
+    /// `explained_iou`). A look-alike asked for by a wrong name scores low on
+    /// an object the camera model names confidently as what it is; a target
+    /// half hidden scores low where nothing else is named. On `sim
+    /// grasp-trials --occlusion 0.5` (seeds 4000-4099) the 5 targets not
+    /// found at 0.05 score about 0.01 to 0.05 as themselves, and each is the best
+    /// of its class in its image; 0.005 finds all 5. The price, on requests
+    /// for classes absent from the 200 held-out scenes of `handover eval
+    /// detect` (3,524 requests): 98 more false finds (2.8%) beside the 107
+    /// (3.0%) at `min_requested_score`. The service says when it fetches
+    /// such an object. At `min_requested_score` or above, the last resort is
+    /// off. See `models/README.md` for the variants measured.
+    pub min_unexplained_requested_score: f64,
+    /// A camera detection of another class scoring at least this explains
+    /// the pixels of a low-scored requested one it overlaps by
+    /// `explained_iou` (see `min_unexplained_requested_score`). 0.8 found
+    /// one more half-hidden target (a medicine box the model names a pill
+    /// bottle at 0.63) and 74 more false finds; 0.25 (RCV's `min_score`) one
+    /// fewer (a jar named a pill bottle at 0.30) and 34 fewer false finds.
+    pub explaining_score: f64,
+    /// 2D IoU from which a confident detection of another class explains a
+    /// low-scored requested one (see `min_unexplained_requested_score`): the
+    /// half-hidden targets' boxes overlap their occluders' by 0.07 to 0.2.
+    pub explained_iou: f64,
     /// **(decision)** When a pseudo-view shows no object of the frustum's class,
     /// take its detections of any class instead: the points were chosen by the
     /// camera detection, so the object in view is most likely that one, misnamed
@@ -104,11 +131,24 @@ impl Default for RcvConfig {
             nms_iou: 0.3,
             min_score: 0.25,
             min_requested_score: 0.05,
+            min_unexplained_requested_score: 0.005,
+            explaining_score: 0.5,
+            explained_iou: 0.3,
             view_class_fallback: true,
             gravity_in_camera: None,
             threads: 1,
         }
     }
+}
+
+/// What [`Rcv::requested_image_detections`] found for a requested class.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RequestedDetections {
+    /// The requested class's camera-image detections, best first.
+    pub detections: Vec<Detection2d>,
+    /// The one detection came from the last resort
+    /// (`min_unexplained_requested_score`): nothing reached `min_requested_score`.
+    pub unexplained_only: bool,
 }
 
 /// One object found by RCV.
@@ -280,15 +320,16 @@ fn coarse_or_empty(points: &[ColoredPoint]) -> OrientedBox3 {
 impl Rcv<'_> {
     /// Detects every object (`target` = `None`) or only objects of class
     /// `target` (mode 2), the target's camera detections down to
-    /// `min_requested_score` where none reaches `min_score` (see there).
+    /// `min_requested_score` where none reaches `min_score`, or its last
+    /// resort below that ([`Rcv::requested_image_detections`]).
     pub fn detect(&self, frame: &RgbdFrame, target: Option<&str>) -> Result<RcvOutput, DetectorError> {
         self.detect_filtered(frame, target, target)
     }
 
     /// Detects every object, as [`Rcv::detect`] with no target, and a
     /// `requested` class none of whose camera detections reaches `min_score`
-    /// down to `min_requested_score`: the scene as a grasp for that class
-    /// needs it, its other objects included (the collision checks).
+    /// as [`Rcv::requested_image_detections`] finds it: the scene as a grasp
+    /// for that class needs it, its other objects included (the collision checks).
     pub fn detect_for_request(&self, frame: &RgbdFrame, requested: Option<&str>) -> Result<RcvOutput, DetectorError> {
         self.detect_filtered(frame, None, requested)
     }
@@ -297,16 +338,20 @@ impl Rcv<'_> {
         frame.validate().map_err(DetectorError::Input)?;
         let mut timings = StageTimings::default();
         let start = Instant::now();
-        let mut image_detections = self.image_detector.detect(&DetectorImage::plain(&frame.color))?;
+        let image = DetectorImage::plain(&frame.color);
+        let all_detections = self.image_detector.detect(&image)?;
         timings.image_detector_ms += ms_since(start);
-        image_detections.retain(|d| target.is_none_or(|t| d.class == t) && d.score >= self.config.min_score);
+        let mut image_detections: Vec<Detection2d> = all_detections
+            .iter()
+            .filter(|d| target.is_none_or(|t| d.class == t) && d.score >= self.config.min_score)
+            .cloned()
+            .collect();
         // A requested class not seen with confidence: the image again, scored for that class alone.
         if let Some(requested) = requested.filter(|r| !image_detections.iter().any(|d| d.class == *r)) {
             let start = Instant::now();
-            let mut found = self.image_detector.detect_class(&DetectorImage::plain(&frame.color), requested, self.config.min_requested_score)?;
+            let found = self.requested_image_detections(&image, requested, &all_detections)?;
             timings.image_detector_ms += ms_since(start);
-            found.retain(|d| d.class == requested && d.score >= self.config.min_requested_score);
-            image_detections.extend(found);
+            image_detections.extend(found.detections);
         }
         image_detections.sort_by(|a, b| b.score.total_cmp(&a.score));
 
@@ -319,6 +364,37 @@ impl Rcv<'_> {
         kept.sort_by(|a, b| b.score.total_cmp(&a.score));
         timings.boxes_ms += ms_since(start);
         Ok(RcvOutput { detections: kept, timings })
+    }
+
+    /// The camera-image detections of a `requested` class that none of
+    /// `camera_detections` (the image's detections of every class) names with
+    /// `min_score`: the image scored for that class alone, its detections
+    /// from `min_requested_score` up, or where there are none, the best one
+    /// from `min_unexplained_requested_score` up that no detection of another
+    /// class scoring `explaining_score` overlaps by `explained_iou` (see
+    /// there). Which of the two floors found them is in the answer.
+    pub fn requested_image_detections(
+        &self,
+        image: &DetectorImage<'_>,
+        requested: &str,
+        camera_detections: &[Detection2d],
+    ) -> Result<RequestedDetections, DetectorError> {
+        let config = &self.config;
+        let floor = config.min_requested_score.min(config.min_unexplained_requested_score);
+        let mut found = self.image_detector.detect_class(image, requested, floor)?;
+        found.retain(|d| d.class == requested && d.score >= floor);
+        found.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let explained = |d: &Detection2d| {
+            camera_detections
+                .iter()
+                .any(|other| other.class != requested && other.score >= config.explaining_score && other.bbox.iou(&d.bbox) >= config.explained_iou)
+        };
+        let (sure, unsure): (Vec<Detection2d>, Vec<Detection2d>) = found.into_iter().partition(|d| d.score >= config.min_requested_score);
+        if !sure.is_empty() {
+            return Ok(RequestedDetections { detections: sure, unexplained_only: false });
+        }
+        let best_unexplained = unsure.into_iter().find(|d| !explained(d));
+        Ok(RequestedDetections { unexplained_only: best_unexplained.is_some(), detections: best_unexplained.into_iter().collect() })
     }
 
     /// Runs the recursion for one camera-image detection; several objects of the
@@ -1092,8 +1168,71 @@ mod tests {
         assert_eq!(classes(rcv.detect_for_request(&frame, Some("box")).expect("runs")), [("box".to_string(), -0.2)]);
         // Mode 2 (the target only) takes the same floor.
         assert_eq!(classes(rcv.detect(&frame, Some("mug")).expect("runs")), [("mug".to_string(), 0.0)]);
-        // With the floor at `min_score` the mug is not found.
-        let strict = Rcv { config: RcvConfig { min_requested_score: 0.25, ..RcvConfig::default() }, ..rcv };
+        // With the floor at `min_score` (and the last resort off) the mug is not found.
+        let strict = Rcv {
+            config: RcvConfig { min_requested_score: 0.25, min_unexplained_requested_score: 0.25, ..RcvConfig::default() },
+            ..rcv
+        };
         assert!(strict.detect(&frame, Some("mug")).expect("runs").detections.is_empty());
+    }
+
+    /// A camera detector that gives the ground truth's boxes, left to right,
+    /// the (class, score) pairs of `names`: several per object where a model
+    /// scores an object for look-alike classes too.
+    struct Relabelled<'a> {
+        truth: &'a GroundTruthDetector,
+        names: Vec<Vec<(&'static str, f64)>>,
+    }
+    impl Detector2d for Relabelled<'_> {
+        fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
+            let mut found = self.truth.detect(image)?;
+            found.sort_by(|a, b| a.bbox.x_min.total_cmp(&b.bbox.x_min));
+            Ok(found
+                .into_iter()
+                .zip(&self.names)
+                .flat_map(|(d, names)| names.iter().map(move |(class, score)| Detection2d { class: (*class).into(), score: *score, bbox: d.bbox }))
+                .collect())
+        }
+        fn name(&self) -> String {
+            "relabelled".into()
+        }
+    }
+
+    #[test]
+    fn the_last_resort_takes_a_faint_requested_object_that_nothing_else_explains() {
+        let at = |x: f64| OrientedBox3 { center: Point3::new(x, 0.0, 0.9), size: Vector3::new(0.08, 0.08, 0.08), rotation: Rotation3::identity() };
+        let (frame, truth) = frame_of(&[at(-0.15), at(0.15)]);
+        // Left: a box named with confidence, and faintly a mug (a look-alike).
+        // Right: the half-hidden mug, fainter still, and named nothing else.
+        let camera = Relabelled { truth: &truth, names: vec![vec![("box", 0.9), ("mug", 0.03), ("cup", 0.01)], vec![("mug", 0.02)]] };
+        let rcv = Rcv { image_detector: &camera, view_detector: &truth, config: RcvConfig::default() };
+        let image = DetectorImage::plain(&frame.color);
+        let all = camera.detect(&image).expect("runs");
+        let mug = rcv.requested_image_detections(&image, "mug", &all).expect("runs");
+        assert!(mug.unexplained_only);
+        assert_eq!(mug.detections.iter().map(|d| (d.score, d.bbox.x_min > 320.0)).collect::<Vec<_>>(), [(0.02, true)]);
+        // Through RCV the mug's box is the right-hand object, beside the box.
+        let found = rcv.detect_for_request(&frame, Some("mug")).expect("runs");
+        let mug_box = found.detections.iter().find(|d| d.class == "mug").expect("the mug is found");
+        assert!((mug_box.box_in_camera.center.x - 0.15).abs() < 0.02, "{:?}", mug_box.box_in_camera.center);
+        // A cup, absent: its only detection lies on the box, which explains it.
+        let cup = rcv.requested_image_detections(&image, "cup", &all).expect("runs");
+        assert!(cup.detections.is_empty() && !cup.unexplained_only);
+        // With the box named with less than `explaining_score`, the look-alike mug on it is the best unexplained one.
+        let unsure = Relabelled { truth: &truth, names: vec![vec![("box", 0.4), ("mug", 0.03)], vec![("mug", 0.02)]] };
+        let all = unsure.detect(&image).expect("runs");
+        let rcv_unsure = Rcv { image_detector: &unsure, view_detector: &truth, config: RcvConfig::default() };
+        let mug = rcv_unsure.requested_image_detections(&image, "mug", &all).expect("runs");
+        assert_eq!(mug.detections.iter().map(|d| d.score).collect::<Vec<_>>(), [0.03]);
+        // A detection at `min_requested_score` comes first: the last resort is not used.
+        let clear = Relabelled { truth: &truth, names: vec![vec![("box", 0.9)], vec![("mug", 0.06)]] };
+        let all = clear.detect(&image).expect("runs");
+        let mug = Rcv { image_detector: &clear, view_detector: &truth, config: RcvConfig::default() }.requested_image_detections(&image, "mug", &all).expect("runs");
+        assert_eq!((mug.detections.len(), mug.unexplained_only), (1, false));
+        // The last resort off: the faint mug is not found.
+        let off = Rcv { config: RcvConfig { min_unexplained_requested_score: 0.05, ..RcvConfig::default() }, ..rcv };
+        let all = camera.detect(&image).expect("runs");
+        assert!(off.requested_image_detections(&image, "mug", &all).expect("runs").detections.is_empty());
+        assert!(off.detect_for_request(&frame, Some("mug")).expect("runs").detections.iter().all(|d| d.class != "mug"));
     }
 }

@@ -4,7 +4,7 @@
 
 use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
-use handover_core::detector2d::{Detector2d, DetectorImage};
+use handover_core::detector2d::{Detection2d, Detector2d, DetectorImage};
 use handover_core::draw::{draw_box_3d, draw_rect, palette_color};
 use handover_core::evaluation::average_precision::{ApResult, ScoredMatch, average_precision};
 use handover_core::evaluation::orientation_error::orientation_error_deg;
@@ -247,6 +247,78 @@ pub struct EvalReport {
     pub iou_thresholds: Vec<f64>,
     /// RCV, then the PCA baseline.
     pub methods: Vec<MethodMetrics>,
+    /// Each class asked for in each scene, as a task asks (RCV's floors for a
+    /// requested class).
+    pub requests: RequestTally,
+}
+
+/// Requests for a class that no camera detection names with RCV's
+/// `min_score`, one per class and scene, answered as RCV answers a task's
+/// request ([`Rcv::requested_image_detections`]): what a patient asking for
+/// something gets from the camera image.
+#[derive(Debug, Default, Clone, PartialEq, Eq, Serialize)]
+pub struct RequestTally {
+    /// Requests for a class that is not in the scene at all.
+    pub absent: usize,
+    /// Of them, answered at `min_requested_score` or above: a false find.
+    pub absent_found: usize,
+    /// Of them, answered by the last resort (`min_unexplained_requested_score`): a false find.
+    pub absent_found_last_resort: usize,
+    /// Requests for a class in the scene (with the counted visible pixels)
+    /// that the camera model does not name with `min_score`.
+    pub unsure: usize,
+    /// Of them, answered on an object of that class (2D IoU at least 0.5
+    /// with its visible box), at `min_requested_score` or above.
+    pub unsure_found_right: usize,
+    /// The same, by the last resort.
+    pub unsure_found_right_last_resort: usize,
+    /// Of them, answered on something else, at `min_requested_score` or above.
+    pub unsure_found_wrong: usize,
+    /// The same, by the last resort.
+    pub unsure_found_wrong_last_resort: usize,
+}
+
+/// A requested class's answer matches one of `objects` (visible boxes) from this 2D IoU.
+const REQUEST_MATCH_IOU: f64 = 0.5;
+
+impl RequestTally {
+    /// Counts the requests for every class of `classes` that `camera` (the
+    /// image's detections) does not name with `rcv`'s `min_score`.
+    fn add_scene(&mut self, rcv: &Rcv<'_>, image: &DetectorImage<'_>, camera: &[Detection2d], truth: &GroundTruth, min_visible_pixels: u64, classes: &[&str]) -> anyhow::Result<()> {
+        for &class in classes {
+            if camera.iter().any(|d| d.class == class && d.score >= rcv.config.min_score) {
+                continue;
+            }
+            let present = truth.objects.iter().any(|o| o.class == class);
+            let visible: Vec<&BoundingBox2d> =
+                truth.objects.iter().filter(|o| o.class == class && o.visible_pixels >= min_visible_pixels).filter_map(|o| o.visible_bbox.as_ref()).collect();
+            if present && visible.is_empty() {
+                continue; // in the scene, but too hidden to count either way
+            }
+            let answer = rcv.requested_image_detections(image, class, camera)?;
+            let Some(best) = answer.detections.first() else {
+                self.absent += usize::from(!present);
+                self.unsure += usize::from(present);
+                continue;
+            };
+            let last_resort = usize::from(answer.unexplained_only);
+            let sure = 1 - last_resort;
+            if !present {
+                self.absent += 1;
+                self.absent_found += sure;
+                self.absent_found_last_resort += last_resort;
+            } else if visible.iter().any(|b| b.iou(&best.bbox) >= REQUEST_MATCH_IOU) {
+                self.unsure += 1;
+                self.unsure_found_right += sure;
+                self.unsure_found_right_last_resort += last_resort;
+            } else {
+                self.unsure += 1;
+                self.unsure_found_wrong += sure;
+                self.unsure_found_wrong_last_resort += last_resort;
+            }
+        }
+        Ok(())
+    }
 }
 
 struct Collected {
@@ -364,6 +436,8 @@ pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
     let mut truth_counts: BTreeMap<String, Vec<usize>> = BTreeMap::new();
     let mut objects = 0;
     let mut detector_name = String::new();
+    let mut requests = RequestTally::default();
+    let classes: Vec<&str> = robot_io::sim::catalog::ObjectClass::ALL.iter().map(|c| c.name()).collect();
     for (image, dir) in folders.iter().enumerate() {
         if image % 20 == 0 {
             eprintln!("evaluating scene {}/{} ({})", image + 1, folders.len(), dir.display());
@@ -410,6 +484,7 @@ pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
             }
         }
         baseline.times_ms.push(start.elapsed().as_secs_f64() * 1000.0);
+        requests.add_scene(&rcv, &DetectorImage::plain(&loaded.frame.color), &detections, &truth, args.min_visible_pixels, &classes)?;
     }
     for counts in truth_counts.values_mut() {
         counts.resize(folders.len(), 0);
@@ -426,6 +501,7 @@ pub fn evaluate(args: &EvalDetectArgs) -> anyhow::Result<EvalReport> {
             .filter(|(_, c)| c.total > 0 || !c.times_ms.is_empty())
             .map(|(name, c)| metrics(name, c, &truth_counts))
             .collect(),
+        requests,
     })
 }
 
@@ -455,6 +531,26 @@ pub fn print_report(report: &EvalReport) {
         let n = report.methods[0].per_class.get(class).map(|r| r[1].ground_truth).unwrap_or(0);
         println!("  {:<15} ({:>3})  {}", class, n, cells.join("   "));
     }
+    let r = &report.requests;
+    println!();
+    println!("requests for a class the camera model does not name with confidence (one per class and scene):");
+    println!(
+        "  absent from the scene: {} of {} found something ({} at the requested floor, {} by the last resort)",
+        r.absent_found + r.absent_found_last_resort,
+        r.absent,
+        r.absent_found,
+        r.absent_found_last_resort
+    );
+    println!(
+        "  in the scene: {} of {} found it ({} + {} by the last resort), {} found something else ({} + {})",
+        r.unsure_found_right + r.unsure_found_right_last_resort,
+        r.unsure,
+        r.unsure_found_right,
+        r.unsure_found_right_last_resort,
+        r.unsure_found_wrong + r.unsure_found_wrong_last_resort,
+        r.unsure_found_wrong,
+        r.unsure_found_wrong_last_resort
+    );
 }
 
 /// Runs `handover eval detect`.

@@ -375,6 +375,10 @@ pub struct GraspTrialsArgs {
     /// other object's true box beside the nearest detection's.
     #[arg(long)]
     pub diagnose: bool,
+    /// RCV thresholds as a JSON file (any subset of the fields of `RcvConfig`,
+    /// as `handover detect --config` takes), to measure a variant on the trials.
+    #[arg(long)]
+    pub rcv_config: Option<PathBuf>,
 }
 
 /// What `--diagnose` adds to a trial: ground truth against the plan.
@@ -659,7 +663,7 @@ fn one_trial(
     let base_from_camera = scene.camera.base_from_camera;
     let context = scene_context(&base_from_camera, scene.table.height);
     // Detects and plans on a frame of the cell as it is now.
-    let mut perception = SimPerception::with_detectors(cell.clone(), models.cloned(), rcv_config(None, Some(&base_from_camera))?);
+    let mut perception = SimPerception::with_detectors(cell.clone(), models.cloned(), rcv_config(args.rcv_config.as_deref(), Some(&base_from_camera))?);
     let mut perceive_and_plan = |result: &mut TrialResult| -> anyhow::Result<anyhow::Result<ObjectGrasps>> {
         let mut perceived = perception.perceive(Some(target.class.name()))?;
         let camera_from_tool = base_from_camera.inverse() * cell.arm().tool_pose()?;
@@ -815,6 +819,9 @@ fn attempt_grasp(
 pub fn grasp_trials(args: &GraspTrialsArgs) -> anyhow::Result<TrialsReport> {
     if args.trials == 0 {
         bail!("--trials must be at least 1");
+    }
+    if let Some(path) = &args.rcv_config {
+        rcv_config(Some(path), None)?; // a bad file fails before the scenes are made
     }
     let kinematics = XArm7Kinematics::new();
     let models = match args.detector {

@@ -82,8 +82,8 @@ pub fn seen_surface(frame: &RgbdFrame, table: &TablePlane, camera_from_tool: Opt
 /// A source of 3D detections.
 pub trait Perception: Send {
     /// Takes a frame now and runs RCV on it for every object; a `requested`
-    /// class is looked for down to RCV's `min_requested_score`
-    /// ([`Rcv::detect_for_request`]).
+    /// class is looked for down to RCV's `min_requested_score`, and below it
+    /// for its best detection nothing else explains ([`Rcv::detect_for_request`]).
     fn perceive(&mut self, requested: Option<&str>) -> anyhow::Result<Perceived>;
 }
 

@@ -341,14 +341,22 @@ impl Worker {
             },
             None => candidates.iter().copied().max_by(|a, b| perceived.detections[*a].score.total_cmp(&perceived.detections[*b].score)).unwrap_or(candidates[0]),
         };
-        // Found only because it was asked for (RCV's `min_requested_score`): say so.
+        // Found only because it was asked for (RCV's `min_requested_score`, or its last resort below it): say so.
         let score = perceived.detections[target].score;
-        if score < RcvConfig::default().min_score {
-            let percent = (score * 100.0).round();
-            let message = format!(
-                "I am not sure that is the {}: it is partly hidden or unclear ({percent}% sure). Fetching it; stop me if it is the wrong one.",
-                task.item.label
-            );
+        let rcv = RcvConfig::default();
+        if score < rcv.min_score {
+            let message = if score < rcv.min_requested_score {
+                format!(
+                    "I can barely make out the {}: it is mostly hidden, and nothing else I know is there. Fetching it; stop me if it is the wrong one.",
+                    task.item.label
+                )
+            } else {
+                let percent = (score * 100.0).round();
+                format!(
+                    "I am not sure that is the {}: it is partly hidden or unclear ({percent}% sure). Fetching it; stop me if it is the wrong one.",
+                    task.item.label
+                )
+            };
             self.say(task.id, "progress", message)?;
         }
         Ok(Ok((perceived, target)))
