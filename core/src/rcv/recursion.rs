@@ -1131,51 +1131,6 @@ mod tests {
         assert_eq!(rcv.detect(&frame, Some("box")).expect("runs").detections.len(), 1);
     }
 
-    /// A camera detector that names and scores the ground truth's boxes from
-    /// left to right: a confident "box", a "mug" at 0.15 and a "box" at 0.15
-    /// (an object half hidden scores low).
-    struct LowScoring<'a>(&'a GroundTruthDetector);
-    impl Detector2d for LowScoring<'_> {
-        fn detect(&self, image: &DetectorImage<'_>) -> Result<Vec<Detection2d>, DetectorError> {
-            let mut found = self.0.detect(image)?;
-            found.sort_by(|a, b| a.bbox.x_min.total_cmp(&b.bbox.x_min));
-            Ok(found
-                .into_iter()
-                .zip([("box", 0.9), ("mug", 0.15), ("box", 0.15)])
-                .map(|(d, (class, score))| Detection2d { class: class.into(), score, ..d })
-                .collect())
-        }
-        fn name(&self) -> String {
-            "low-scoring".into()
-        }
-    }
-
-    #[test]
-    fn a_requested_class_seen_only_with_a_low_score_is_still_found() {
-        let at = |x: f64| OrientedBox3 { center: Point3::new(x, 0.0, 0.9), size: Vector3::new(0.08, 0.08, 0.08), rotation: Rotation3::identity() };
-        let (frame, truth) = frame_of(&[at(-0.2), at(0.0), at(0.2)]);
-        let rcv = Rcv { image_detector: &LowScoring(&truth), view_detector: &truth, config: RcvConfig::default() };
-        let classes = |out: RcvOutput| -> Vec<(String, f64)> {
-            out.detections.iter().map(|d| (d.class.clone(), (d.box_in_camera.center.x * 10.0).round() / 10.0)).collect()
-        };
-        // Nothing asked for: only what scores at least `min_score`.
-        assert_eq!(classes(rcv.detect_for_request(&frame, None).expect("runs")), [("box".to_string(), -0.2)]);
-        // The mug asked for: it is kept at its low score, and the scene's other objects with it.
-        let out = rcv.detect_for_request(&frame, Some("mug")).expect("runs");
-        assert_eq!(out.detections.iter().find(|d| d.class == "mug").map(|d| d.score), Some(0.15));
-        assert_eq!(classes(out), [("box".to_string(), -0.2), ("mug".to_string(), 0.0)]);
-        // A box asked for is seen with confidence, so the low-scored box stays out.
-        assert_eq!(classes(rcv.detect_for_request(&frame, Some("box")).expect("runs")), [("box".to_string(), -0.2)]);
-        // Mode 2 (the target only) takes the same floor.
-        assert_eq!(classes(rcv.detect(&frame, Some("mug")).expect("runs")), [("mug".to_string(), 0.0)]);
-        // With the floor at `min_score` (and the last resort off) the mug is not found.
-        let strict = Rcv {
-            config: RcvConfig { min_requested_score: 0.25, min_unexplained_requested_score: 0.25, ..RcvConfig::default() },
-            ..rcv
-        };
-        assert!(strict.detect(&frame, Some("mug")).expect("runs").detections.is_empty());
-    }
-
     /// A camera detector that gives the ground truth's boxes, left to right,
     /// the (class, score) pairs of `names`: several per object where a model
     /// scores an object for look-alike classes too.
@@ -1198,10 +1153,41 @@ mod tests {
         }
     }
 
+    /// An 8 cm cube 0.9 m in front of the camera, `x` metres to the side.
+    fn cube_at(x: f64) -> OrientedBox3 {
+        OrientedBox3 { center: Point3::new(x, 0.0, 0.9), size: Vector3::new(0.08, 0.08, 0.08), rotation: Rotation3::identity() }
+    }
+
+    #[test]
+    fn a_requested_class_seen_only_with_a_low_score_is_still_found() {
+        let (frame, truth) = frame_of(&[cube_at(-0.2), cube_at(0.0), cube_at(0.2)]);
+        // A confident box, then a mug and a box at 0.15 (an object half hidden scores low).
+        let camera = Relabelled { truth: &truth, names: vec![vec![("box", 0.9)], vec![("mug", 0.15)], vec![("box", 0.15)]] };
+        let rcv = Rcv { image_detector: &camera, view_detector: &truth, config: RcvConfig::default() };
+        let classes = |out: RcvOutput| -> Vec<(String, f64)> {
+            out.detections.iter().map(|d| (d.class.clone(), (d.box_in_camera.center.x * 10.0).round() / 10.0)).collect()
+        };
+        // Nothing asked for: only what scores at least `min_score`.
+        assert_eq!(classes(rcv.detect_for_request(&frame, None).expect("runs")), [("box".to_string(), -0.2)]);
+        // The mug asked for: it is kept at its low score, and the scene's other objects with it.
+        let out = rcv.detect_for_request(&frame, Some("mug")).expect("runs");
+        assert_eq!(out.detections.iter().find(|d| d.class == "mug").map(|d| d.score), Some(0.15));
+        assert_eq!(classes(out), [("box".to_string(), -0.2), ("mug".to_string(), 0.0)]);
+        // A box asked for is seen with confidence, so the low-scored box stays out.
+        assert_eq!(classes(rcv.detect_for_request(&frame, Some("box")).expect("runs")), [("box".to_string(), -0.2)]);
+        // Mode 2 (the target only) takes the same floor.
+        assert_eq!(classes(rcv.detect(&frame, Some("mug")).expect("runs")), [("mug".to_string(), 0.0)]);
+        // With the floor at `min_score` (and the last resort off) the mug is not found.
+        let strict = Rcv {
+            config: RcvConfig { min_requested_score: 0.25, min_unexplained_requested_score: 0.25, ..RcvConfig::default() },
+            ..rcv
+        };
+        assert!(strict.detect(&frame, Some("mug")).expect("runs").detections.is_empty());
+    }
+
     #[test]
     fn the_last_resort_takes_a_faint_requested_object_that_nothing_else_explains() {
-        let at = |x: f64| OrientedBox3 { center: Point3::new(x, 0.0, 0.9), size: Vector3::new(0.08, 0.08, 0.08), rotation: Rotation3::identity() };
-        let (frame, truth) = frame_of(&[at(-0.15), at(0.15)]);
+        let (frame, truth) = frame_of(&[cube_at(-0.15), cube_at(0.15)]);
         // Left: a box named with confidence, and faintly a mug (a look-alike).
         // Right: the half-hidden mug, fainter still, and named nothing else.
         let camera = Relabelled { truth: &truth, names: vec![vec![("box", 0.9), ("mug", 0.03), ("cup", 0.01)], vec![("mug", 0.02)]] };

@@ -347,7 +347,7 @@ impl Worker {
         if score < rcv.min_score {
             let message = if score < rcv.min_requested_score {
                 format!(
-                    "I can barely make out the {}: it is mostly hidden, and nothing else I know is there. Fetching it; stop me if it is the wrong one.",
+                    "I can barely make out the {}: it is mostly hidden. Fetching what I think it is; stop me if it is the wrong one.",
                     task.item.label
                 )
             } else {
