@@ -141,16 +141,6 @@ impl Default for RcvConfig {
     }
 }
 
-/// What [`Rcv::requested_image_detections`] found for a requested class.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RequestedDetections {
-    /// The requested class's camera-image detections, best first.
-    pub detections: Vec<Detection2d>,
-    /// The one detection came from the last resort
-    /// (`min_unexplained_requested_score`): nothing reached `min_requested_score`.
-    pub unexplained_only: bool,
-}
-
 /// One object found by RCV.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Detection3d {
@@ -351,7 +341,7 @@ impl Rcv<'_> {
             let start = Instant::now();
             let found = self.requested_image_detections(&image, requested, &all_detections)?;
             timings.image_detector_ms += ms_since(start);
-            image_detections.extend(found.detections);
+            image_detections.extend(found);
         }
         image_detections.sort_by(|a, b| b.score.total_cmp(&a.score));
 
@@ -372,13 +362,14 @@ impl Rcv<'_> {
     /// from `min_requested_score` up, or where there are none, the best one
     /// from `min_unexplained_requested_score` up that no detection of another
     /// class scoring `explaining_score` overlaps by `explained_iou` (see
-    /// there). Which of the two floors found them is in the answer.
+    /// there), best first. A detection scored under `min_requested_score` is
+    /// the last resort's.
     pub fn requested_image_detections(
         &self,
         image: &DetectorImage<'_>,
         requested: &str,
         camera_detections: &[Detection2d],
-    ) -> Result<RequestedDetections, DetectorError> {
+    ) -> Result<Vec<Detection2d>, DetectorError> {
         let config = &self.config;
         let floor = config.min_requested_score.min(config.min_unexplained_requested_score);
         let mut found = self.image_detector.detect_class(image, requested, floor)?;
@@ -391,10 +382,9 @@ impl Rcv<'_> {
         };
         let (sure, unsure): (Vec<Detection2d>, Vec<Detection2d>) = found.into_iter().partition(|d| d.score >= config.min_requested_score);
         if !sure.is_empty() {
-            return Ok(RequestedDetections { detections: sure, unexplained_only: false });
+            return Ok(sure);
         }
-        let best_unexplained = unsure.into_iter().find(|d| !explained(d));
-        Ok(RequestedDetections { unexplained_only: best_unexplained.is_some(), detections: best_unexplained.into_iter().collect() })
+        Ok(unsure.into_iter().find(|d| !explained(d)).into_iter().collect())
     }
 
     /// Runs the recursion for one camera-image detection; several objects of the
@@ -1195,30 +1185,31 @@ mod tests {
         let image = DetectorImage::plain(&frame.color);
         let all = camera.detect(&image).expect("runs");
         let mug = rcv.requested_image_detections(&image, "mug", &all).expect("runs");
-        assert!(mug.unexplained_only);
-        assert_eq!(mug.detections.iter().map(|d| (d.score, d.bbox.x_min > 320.0)).collect::<Vec<_>>(), [(0.02, true)]);
+        let last_resort = |found: &[Detection2d]| found.first().is_some_and(|d| d.score < RcvConfig::default().min_requested_score);
+        assert!(last_resort(&mug));
+        assert_eq!(mug.iter().map(|d| (d.score, d.bbox.x_min > 320.0)).collect::<Vec<_>>(), [(0.02, true)]);
         // Through RCV the mug's box is the right-hand object, beside the box.
         let found = rcv.detect_for_request(&frame, Some("mug")).expect("runs");
         let mug_box = found.detections.iter().find(|d| d.class == "mug").expect("the mug is found");
         assert!((mug_box.box_in_camera.center.x - 0.15).abs() < 0.02, "{:?}", mug_box.box_in_camera.center);
         // A cup, absent: its only detection lies on the box, which explains it.
         let cup = rcv.requested_image_detections(&image, "cup", &all).expect("runs");
-        assert!(cup.detections.is_empty() && !cup.unexplained_only);
+        assert!(cup.is_empty() && !last_resort(&cup));
         // With the box named with less than `explaining_score`, the look-alike mug on it is the best unexplained one.
         let unsure = Relabelled { truth: &truth, names: vec![vec![("box", 0.4), ("mug", 0.03)], vec![("mug", 0.02)]] };
         let all = unsure.detect(&image).expect("runs");
         let rcv_unsure = Rcv { image_detector: &unsure, view_detector: &truth, config: RcvConfig::default() };
         let mug = rcv_unsure.requested_image_detections(&image, "mug", &all).expect("runs");
-        assert_eq!(mug.detections.iter().map(|d| d.score).collect::<Vec<_>>(), [0.03]);
+        assert_eq!(mug.iter().map(|d| d.score).collect::<Vec<_>>(), [0.03]);
         // A detection at `min_requested_score` comes first: the last resort is not used.
         let clear = Relabelled { truth: &truth, names: vec![vec![("box", 0.9)], vec![("mug", 0.06)]] };
         let all = clear.detect(&image).expect("runs");
         let mug = Rcv { image_detector: &clear, view_detector: &truth, config: RcvConfig::default() }.requested_image_detections(&image, "mug", &all).expect("runs");
-        assert_eq!((mug.detections.len(), mug.unexplained_only), (1, false));
+        assert_eq!((mug.len(), last_resort(&mug)), (1, false));
         // The last resort off: the faint mug is not found.
         let off = Rcv { config: RcvConfig { min_unexplained_requested_score: 0.05, ..RcvConfig::default() }, ..rcv };
         let all = camera.detect(&image).expect("runs");
-        assert!(off.requested_image_detections(&image, "mug", &all).expect("runs").detections.is_empty());
+        assert!(off.requested_image_detections(&image, "mug", &all).expect("runs").is_empty());
         assert!(off.detect_for_request(&frame, Some("mug")).expect("runs").detections.iter().all(|d| d.class != "mug"));
     }
 }

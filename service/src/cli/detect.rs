@@ -278,7 +278,7 @@ pub struct RequestTally {
     pub unsure_found_wrong_last_resort: usize,
 }
 
-/// A requested class's answer matches one of `objects` (visible boxes) from this 2D IoU.
+/// An answer to a request is on an object of the class from this 2D IoU with its visible box.
 const REQUEST_MATCH_IOU: f64 = 0.5;
 
 impl RequestTally {
@@ -296,12 +296,12 @@ impl RequestTally {
                 continue; // in the scene, but too hidden to count either way
             }
             let answer = rcv.requested_image_detections(image, class, camera)?;
-            let Some(best) = answer.detections.first() else {
+            let Some(best) = answer.first() else {
                 self.absent += usize::from(!present);
                 self.unsure += usize::from(present);
                 continue;
             };
-            let last_resort = usize::from(answer.unexplained_only);
+            let last_resort = usize::from(best.score < rcv.config.min_requested_score);
             let sure = 1 - last_resort;
             if !present {
                 self.absent += 1;
