@@ -71,10 +71,12 @@ mod tests {
         let f = frame(Vector3::new(0.06, 0.04, 0.12));
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &[],
             gravity_in_object: Vector3::y_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 240, seed: 1 },
         };
         let grasps = generate(&input);

@@ -303,10 +303,12 @@ mod tests {
         };
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &points,
             gravity_in_object: Vector3::y_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 400, seed: 0 },
         };
         let grasps = generate(&input);
@@ -348,10 +350,12 @@ mod tests {
         };
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &points,
             gravity_in_object: Vector3::y_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 100, seed: 0 },
         };
         let grasps = generate(&input);

@@ -52,18 +52,21 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
 /// circle of radius `r`: about `n` poses plus as many tilted copies (shared
 /// with the tool generator, Alg. 8).
 pub(crate) fn side_grasps(r: f64, y_lo: f64, y_hi: f64, n: usize, depth: f64, rng: &mut impl Rng) -> Vec<Grasp> {
+    side_poses(r, y_lo, y_hi, n, depth).into_iter().flat_map(|g| [g, g.tilted_about_closing(random_tilt(rng))]).collect()
+}
+
+/// The side poses of [`side_grasps`] without their tilted copies: about `n`
+/// on a grid of heights x angles, each approaching the y axis level.
+pub(crate) fn side_poses(r: f64, y_lo: f64, y_hi: f64, n: usize, depth: f64) -> Vec<Grasp> {
     let (levels, per_circle) = circle_grid(n);
-    let mut grasps = Vec::with_capacity(2 * levels * per_circle);
+    let mut grasps = Vec::with_capacity(levels * per_circle);
     for y in bin_centres(y_lo, y_hi, levels) {
         for theta in turn_angles(per_circle) {
             let radial = Vector3::new(theta.cos(), 0.0, theta.sin());
             let p = Point3::new(r * radial.x, y, r * radial.z);
             let approach = -radial;
             let closing = approach.cross(&Vector3::y());
-            if let Some(g) = Grasp::from_axes(&approach, &closing, p, 2.0 * r, depth) {
-                grasps.push(g);
-                grasps.push(g.tilted_about_closing(random_tilt(rng)));
-            }
+            grasps.extend(Grasp::from_axes(&approach, &closing, p, 2.0 * r, depth));
         }
     }
     grasps
@@ -85,10 +88,12 @@ mod tests {
         };
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &[],
             gravity_in_object: Vector3::y_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 400, seed: 3 },
         };
         let grasps = generate(&input);

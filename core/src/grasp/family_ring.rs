@@ -39,10 +39,12 @@ mod tests {
         };
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &[],
             gravity_in_object: Vector3::y_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 400, seed: 0 },
         };
         let grasps = generate(&input);

@@ -182,10 +182,12 @@ mod tests {
         let gravity = Unit::new_normalize(Vector3::new(0.0, 0.9, 0.3));
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &[],
             gravity_in_object: gravity,
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 300, seed: 0 },
         };
         let grasps = generate(&input);
@@ -219,10 +221,12 @@ mod tests {
         let f = ObjectFrame { family: ShapeFamily::Sphere, scene_from_object: Isometry3::identity(), half_extents: h };
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &[],
             gravity_in_object: Vector3::y_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity { candidates_per_object: 300, seed: 0 },
         };
         let grasps = generate(&input);

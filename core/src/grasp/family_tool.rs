@@ -154,10 +154,12 @@ mod tests {
         };
         let input = GeneratorInput {
             frame: &f,
+            class: "",
             points_in_object: &points,
             gravity_in_object: Vector3::z_axis(),
             viewpoint_in_object: None,
             max_depth_m: 0.04,
+            stroke_m: 0.085,
             density: SamplingDensity::default(),
         };
         let grasps = generate(&input);

@@ -101,6 +101,9 @@ impl Default for SamplingDensity {
 pub struct GeneratorInput<'a> {
     /// The aligned box (6.6.1); candidates are produced in this frame.
     pub frame: &'a ObjectFrame,
+    /// The object's class: a generator may know more of a class's shape than
+    /// its family says (a mug's handle).
+    pub class: &'a str,
     /// The object's segmented points in the object frame (may be empty).
     pub points_in_object: &'a [Point3<f64>],
     /// Gravity ("down") in the object frame.
@@ -110,6 +113,9 @@ pub struct GeneratorInput<'a> {
     /// The gripper's maximum grasp depth: no candidate's depth exceeds it, or
     /// the palm would run into the object.
     pub max_depth_m: f64,
+    /// The gripper's widest opening (its stroke): a generator may leave out
+    /// grasp kinds no object this wide could fit.
+    pub stroke_m: f64,
     /// Sampling budget and seed.
     pub density: SamplingDensity,
 }

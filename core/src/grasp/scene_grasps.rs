@@ -500,13 +500,16 @@ pub fn generate_candidates(
 ) -> Result<(ObjectFrame, Vec<Grasp>), InfeasibleReason> {
     let family = ShapeFamily::of_class(&object.class).ok_or(InfeasibleReason::UnknownClass)?;
     let frame = align_object_frame(&object.bbox, family, gravity)?;
-    let points = frame.points_in_object(&points_off_table(&object.points, table), POINT_MARGIN_M);
+    let margin = if family == ShapeFamily::Container { family_container::SIDE_SEARCH_MARGIN_M } else { POINT_MARGIN_M };
+    let points = frame.points_in_object(&points_off_table(&object.points, table), margin);
     let input = GeneratorInput {
         frame: &frame,
+        class: &object.class,
         points_in_object: &points,
         gravity_in_object: frame.direction_in_object(gravity),
         viewpoint_in_object: viewpoint.map(|v| frame.scene_from_object.inverse_transform_point(v)),
         max_depth_m: config.collision.gripper.max_grasp_depth_m,
+        stroke_m: config.collision.gripper.stroke_m,
         density: config.density,
     };
     let in_object = match family {

@@ -7,8 +7,8 @@ use anyhow::{Context, bail};
 use clap::{Args, ValueEnum};
 use handover_core::draw::{draw_line, palette_color};
 use handover_core::grasp::{
-    AntipodalConfig, GoalGrasp, GoalGraspConfig, Grasp, GraspMode, GraspRecord, ObjectGrasps, SceneContext, SceneObject, TablePlane,
-    antipodal_object_grasps,
+    AntipodalConfig, GoalGrasp, GoalGraspConfig, Grasp, GraspMode, GraspRecord, ObjectGrasps, SamplingDensity, SceneContext, SceneObject,
+    TablePlane, antipodal_object_grasps, generate_candidates,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table, turned_to_seen_footprint};
@@ -371,8 +371,10 @@ pub struct GraspTrialsArgs {
     pub detector: DetectorChoice,
     /// Explain each trial from the simulator's ground truth (never seen by the
     /// planner): the detected box's error against the true one, the grasp
-    /// rule's verdict on every planned grasp at its planned pose, and each
-    /// other object's true box beside the nearest detection's.
+    /// rule's verdict on every planned grasp at its planned pose, how many of
+    /// GoalGrasp's candidates on the target's true box the rule holds (could
+    /// any grasp of its family fit here?), and each other object's true box
+    /// beside the nearest detection's.
     #[arg(long)]
     pub diagnose: bool,
     /// RCV thresholds as a JSON file (any subset of the fields of `RcvConfig`,
@@ -397,11 +399,32 @@ pub struct TrialDiagnosis {
     pub first_grasp_in_object: Option<String>,
     /// The detected box (centre, size, axes) in the target's true natural frame.
     pub detected_box_in_object: String,
+    /// The grasp rule's verdicts on GoalGrasp's candidates for the target's
+    /// true box: whether the family's grasps could hold it at all, wherever
+    /// the detection put it.
+    pub true_box_grasps: Option<TrueBoxGrasps>,
     /// Each other object in the scene: its id and class, its true box (centre,
     /// edges and axes in the target's true natural frame, then the edges
     /// shortest first) and the nearest detection's (its class, centre error,
     /// centre, edges and axes), mm.
     pub neighbours: Vec<String>,
+}
+
+/// Candidates GoalGrasp generates on a target's true box for [`TrueBoxGrasps`].
+pub const TRUE_BOX_CANDIDATES: usize = 2000;
+
+/// How many of GoalGrasp's candidates on the target's true box (the
+/// simulator's, in its natural frame, without points) the grasp rule holds,
+/// every one tried at its pose with the fingers at [`grasp_opening`]: an
+/// upper bound of the family's prior on this scene, before perception,
+/// filters and reachability. None holding means no grasp of those kinds fits
+/// the gripper between the target's neighbours.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TrueBoxGrasps {
+    /// Candidates generated ([`TRUE_BOX_CANDIDATES`], about).
+    pub candidates: usize,
+    /// Of them, those the grasp rule holds.
+    pub holding: usize,
 }
 
 /// One trial's result.
@@ -560,7 +583,17 @@ fn diagnose(
             format!("{} {} at {centre}, size {size}, axes {axes}, {}; {nearest}", o.id, o.class.name(), edges(true_box.size))
         })
         .collect();
+    let true_box_grasps = world.as_ref().and_then(|w| {
+        let context = scene_context(&base_from_camera, scene.table.height);
+        let object = SceneObject::new(target.class.name(), 1.0, truth.transformed(&base_from_camera.inverse()));
+        let config = GoalGraspConfig { density: SamplingDensity { candidates_per_object: TRUE_BOX_CANDIDATES, seed: 0 }, ..planner_config() };
+        let gravity = Unit::try_new(context.gravity, 1e-12)?;
+        let (_, candidates) = generate_candidates(&object, &gravity, context.table.as_ref(), context.viewpoint.as_ref(), &config).ok()?;
+        let holds = |g: &&Grasp| rule.evaluate_in(w, target.id, &(base_from_camera * g.tool_pose(&XARM_GRIPPER)), grasp_opening(g)).is_ok_and(|o| o.holds);
+        Some(TrueBoxGrasps { candidates: candidates.len(), holding: candidates.iter().filter(holds).count() })
+    });
     Some(TrialDiagnosis {
+        true_box_grasps,
         neighbours,
         box_center_error_m: (center - truth.center).norm(),
         detected_size_m: d,
@@ -1005,6 +1038,50 @@ mod tests {
         };
         assert!((grasp_opening(&grasp(0.01)) - (0.01 + FINGER_OPENING_MARGIN_M)).abs() < 1e-12);
         assert_eq!(grasp_opening(&grasp(0.07)), XARM_GRIPPER.stroke_m);
+    }
+
+    #[test]
+    fn a_cup_whose_box_is_off_by_a_millimetre_and_a_half_is_held_around_its_body() {
+        // A rim pinch's inner pad sits flush on the concave inner wall only when the pinch is
+        // centred on the axis to about a millimetre; around the body each pad touches the
+        // convex outer wall where its normal is the pad's, wherever the centre lies.
+        let kinematics = XArm7Kinematics::new();
+        let rule = robot_io::sim::grasp_rule::GraspRule::default();
+        for seed in [11, 12, 13] {
+            let request = SceneRequest { classes: vec![ObjectClass::Cup], ..SceneRequest::new(seed, 1) };
+            let scene = generate(&request).expect("scene").scene;
+            let base_from_camera = scene.camera.base_from_camera;
+            let context = scene_context(&base_from_camera, scene.table.height);
+            let mut perception = SimPerception::new(SimCell::new(scene.clone(), seed), rcv_config(None, Some(&base_from_camera)).expect("config"));
+            let perceived = perception.perceive(None).expect("perceives");
+            let mut objects = scene_objects(&perceived.frame, &perceived.detections, &context);
+            assert_eq!(objects.len(), 1, "seed {seed}: one cup");
+            // 1.5 mm off across the view, level.
+            let across = base_from_camera.inverse() * Vector3::new(0.0, 1.0, 0.0);
+            objects[0].bbox.center += across * 1.5e-3;
+            let target = scene.object(TARGET_ID).expect("target");
+            let planned = plan(GraspMethod::Goalgrasp, &objects, "cup", &context, &kinematics).expect("planned");
+            let best = planned.grasps.first().expect("a grasp");
+            assert!((best.width - target.size.x).abs() < 6e-3, "seed {seed}: the best grasp closes {} m across a cup {} m wide", best.width, target.size.x);
+            let world = robot_io::sim::grasp_rule::GraspWorld::new(&scene).expect("world");
+            let outcome = rule.evaluate_in(&world, target.id, &(base_from_camera * best.tool_pose(&XARM_GRIPPER)), grasp_opening(best)).expect("evaluated");
+            assert!(outcome.holds, "seed {seed}: {:?}", outcome.failure);
+        }
+    }
+
+    #[test]
+    fn the_diagnosis_counts_grasps_that_would_hold_on_the_true_box_and_none_on_a_book_wider_than_the_stroke() {
+        for (class, some_hold) in [(ObjectClass::Cup, true), (ObjectClass::Lemon, true), (ObjectClass::Book, false)] {
+            let request = SceneRequest { classes: vec![class], ..SceneRequest::new(11, 1) };
+            let scene = generate(&request).expect("scene").scene;
+            let target = scene.object(TARGET_ID).expect("target").clone();
+            let camera_from_base = scene.camera.base_from_camera.inverse();
+            let objects = vec![SceneObject::new(class.name(), 1.0, target.box_in_base().transformed(&camera_from_base))];
+            let diagnosis = diagnose(&scene, &target, &objects, None).expect("a diagnosis");
+            let counted = diagnosis.true_box_grasps.expect("counted");
+            assert!(counted.candidates >= TRUE_BOX_CANDIDATES * 9 / 10, "{}: {counted:?}", class.name());
+            assert_eq!(counted.holding > 0, some_hold, "{}: {counted:?}", class.name());
+        }
     }
 
     #[test]
