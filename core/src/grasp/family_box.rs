@@ -58,6 +58,7 @@ fn unit(axis: usize) -> Vector3<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::grasp::test_inputs::plain_input;
     use crate::grasp::{ObjectFrame, SamplingDensity};
     use crate::shape_family::ShapeFamily;
     use nalgebra::{Isometry3, Matrix3};
@@ -69,16 +70,7 @@ mod tests {
     #[test]
     fn box_widths_equal_the_edge_across_the_closing_direction() {
         let f = frame(Vector3::new(0.06, 0.04, 0.12));
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 240, seed: 1 },
-        };
+        let input = GeneratorInput { density: SamplingDensity { candidates_per_object: 240, seed: 1 }, ..plain_input(&f, 400) };
         let grasps = generate(&input);
         assert_eq!(grasps.len(), 240);
         assert_eq!(grasps, generate(&input), "the same seed gives the same grasps");

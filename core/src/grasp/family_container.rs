@@ -145,28 +145,14 @@ pub(crate) fn rim_grasps(input: &GeneratorInput<'_>, faces: &[f64], per_rim: usi
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::{ObjectFrame, SamplingDensity};
+    use crate::grasp::test_inputs::{frame_at_origin, plain_input};
     use crate::shape_family::ShapeFamily;
-    use nalgebra::{Isometry3, Matrix3};
+    use nalgebra::Matrix3;
 
     #[test]
     fn container_grasps_straddle_the_rim_from_above() {
-        let f = ObjectFrame {
-            family: ShapeFamily::Container,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.075, 0.03, 0.075),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 360, seed: 0 },
-        };
-        let grasps = generate(&input);
+        let f = frame_at_origin(ShapeFamily::Container, Vector3::new(0.075, 0.03, 0.075));
+        let grasps = generate(&plain_input(&f, 360));
         assert_eq!(grasps.len(), 360);
         for g in &grasps {
             let m = g.rotation.matrix();
@@ -187,21 +173,8 @@ mod tests {
     #[test]
     fn a_cup_the_open_gripper_spans_is_grasped_around_its_body_first_then_on_its_rim() {
         // A cup 70 mm across and 84 mm tall: 70 + BODY_OPENING_MARGIN_M fits the 85 mm stroke.
-        let f = ObjectFrame {
-            family: ShapeFamily::Container,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.035, 0.042, 0.035),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "cup",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 400, seed: 0 },
-        };
+        let f = frame_at_origin(ShapeFamily::Container, Vector3::new(0.035, 0.042, 0.035));
+        let input = GeneratorInput { class: "cup", ..plain_input(&f, 400) };
         let grasps = generate(&input);
         let (body, rim): (Vec<&Grasp>, Vec<&Grasp>) = grasps.iter().partition(|g| (g.width - 0.07).abs() < 1e-12);
         // 184 level side poses (8 heights of 23) and a tenth of 200 from above; the rim the other 200.
@@ -250,8 +223,8 @@ mod tests {
         assert_eq!(mug.len(), 400);
         assert!(mug.iter().all(|g| (g.width - 0.035).abs() < 1e-12));
 
-        // A mug 80 mm across leaves too little room: rim pinches only, the whole budget.
-        let wide = ObjectFrame { half_extents: Vector3::new(0.04, 0.05, 0.04), ..f };
+        // A cup 80 mm across leaves too little room: rim pinches only, the whole budget.
+        let wide = frame_at_origin(ShapeFamily::Container, Vector3::new(0.04, 0.05, 0.04));
         let rim_only = generate(&GeneratorInput { frame: &wide, ..input });
         assert_eq!(rim_only.len(), 400);
         assert!(rim_only.iter().all(|g| (g.width - 0.04).abs() < 1e-12 && (g.approach() - Vector3::y()).norm() < 1e-12));
@@ -269,23 +242,9 @@ mod tests {
         assert_eq!(far_side_first(quarters.clone(), None), quarters, "no camera, no reordering");
 
         // The generator's first pinch is the one opposite the camera, its last the one facing it.
-        let f = ObjectFrame {
-            family: ShapeFamily::Container,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.04, 0.05, 0.04),
-        };
+        let f = frame_at_origin(ShapeFamily::Container, Vector3::new(0.04, 0.05, 0.04));
         let camera = Point3::new(0.0, -0.4, -0.6);
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: Some(camera),
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 72, seed: 0 },
-        };
-        let grasps = generate(&input);
+        let grasps = generate(&GeneratorInput { viewpoint_in_object: Some(camera), ..plain_input(&f, 72) });
         assert_eq!(grasps.len(), 72, "the same pinches, reordered");
         let away_from_camera = |g: &Grasp| g.translation.z / 0.04;
         assert!(away_from_camera(&grasps[0]) > 0.99, "first pinch at {:?}", grasps[0].translation);

@@ -275,9 +275,8 @@ pub fn local_width(points_in_object: &[Point3<f64>], x: f64, closing: &Vector3<f
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::{ObjectFrame, SamplingDensity};
+    use crate::grasp::test_inputs::{frame_at_origin, plain_input};
     use crate::shape_family::ShapeFamily;
-    use nalgebra::Isometry3;
 
     /// A banana: the curve z = 4 x^2 - 0.02 for x in [-0.09, 0.09], 3 cm thick.
     fn banana_points() -> Vec<Point3<f64>> {
@@ -296,21 +295,8 @@ mod tests {
         let points = banana_points();
         let q = fit_quadratic(&points).expect("enough points");
         assert!((q.a - 4.0).abs() < 1e-9 && q.b.abs() < 1e-9 && (q.c + 0.02).abs() < 1e-9);
-        let f = ObjectFrame {
-            family: ShapeFamily::Curved,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.1, 0.015, 0.025),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &points,
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 400, seed: 0 },
-        };
+        let f = frame_at_origin(ShapeFamily::Curved, Vector3::new(0.1, 0.015, 0.025));
+        let input = GeneratorInput { points_in_object: &points, ..plain_input(&f, 400) };
         let grasps = generate(&input);
         assert_eq!(grasps.len(), 400);
         for g in &grasps {
@@ -343,21 +329,8 @@ mod tests {
         let turn = nalgebra::Rotation3::from_axis_angle(&Vector3::y_axis(), 25f64.to_radians());
         let points: Vec<Point3<f64>> = banana_points().iter().map(|p| turn * p).collect();
         assert!((chord_angle(&points) - (-25f64).to_radians()).abs() < 1e-9, "{}", chord_angle(&points).to_degrees());
-        let f = ObjectFrame {
-            family: ShapeFamily::Curved,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.1, 0.015, 0.06),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &points,
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 100, seed: 0 },
-        };
+        let f = frame_at_origin(ShapeFamily::Curved, Vector3::new(0.1, 0.015, 0.06));
+        let input = GeneratorInput { points_in_object: &points, ..plain_input(&f, 100) };
         let grasps = generate(&input);
         assert_eq!(grasps.len(), 100);
         for g in &grasps {

@@ -75,27 +75,15 @@ pub(crate) fn side_poses(r: f64, y_lo: f64, y_hi: f64, n: usize, depth: f64) -> 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::{ObjectFrame, SamplingDensity};
+    use crate::grasp::test_inputs::{frame_at_origin, plain_input};
+    use crate::grasp::SamplingDensity;
     use crate::shape_family::ShapeFamily;
-    use nalgebra::{Isometry3, Matrix3};
+    use nalgebra::Matrix3;
 
     #[test]
     fn cylinder_widths_equal_the_diameter_and_side_approaches_meet_the_axis() {
-        let f = ObjectFrame {
-            family: ShapeFamily::Cylinder,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.035, 0.11, 0.036),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 400, seed: 3 },
-        };
+        let f = frame_at_origin(ShapeFamily::Cylinder, Vector3::new(0.035, 0.11, 0.036));
+        let input = GeneratorInput { density: SamplingDensity { candidates_per_object: 400, seed: 3 }, ..plain_input(&f, 400) };
         let grasps = generate(&input);
         assert!((350..=450).contains(&grasps.len()), "{} candidates", grasps.len());
         let mut caps = 0;

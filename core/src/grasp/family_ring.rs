@@ -26,28 +26,14 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::{ObjectFrame, SamplingDensity};
+    use crate::grasp::test_inputs::{frame_at_origin, plain_input};
     use crate::shape_family::ShapeFamily;
-    use nalgebra::{Isometry3, Matrix3, Vector3};
+    use nalgebra::{Matrix3, Vector3};
 
     #[test]
     fn ring_grasps_come_in_along_the_axis_on_both_rims() {
-        let f = ObjectFrame {
-            family: ShapeFamily::Ring,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.05, 0.025, 0.05),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 400, seed: 0 },
-        };
-        let grasps = generate(&input);
+        let f = frame_at_origin(ShapeFamily::Ring, Vector3::new(0.05, 0.025, 0.05));
+        let grasps = generate(&plain_input(&f, 400));
         assert_eq!(grasps.len(), 400);
         let top = grasps.iter().filter(|g| g.translation.y < 0.0).count();
         assert_eq!(top, 200);

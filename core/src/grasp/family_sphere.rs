@@ -168,28 +168,15 @@ fn extent_along(h: &Vector3<f64>, direction: &Vector3<f64>) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::{ObjectFrame, SamplingDensity};
+    use crate::grasp::test_inputs::{frame_at_origin, plain_input};
     use crate::shape_family::ShapeFamily;
-    use nalgebra::{Isometry3, Matrix3, Unit};
+    use nalgebra::{Matrix3, Unit};
 
     #[test]
     fn sphere_approaches_pass_through_the_centre() {
-        let f = ObjectFrame {
-            family: ShapeFamily::Sphere,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.035, 0.035, 0.035),
-        };
+        let f = frame_at_origin(ShapeFamily::Sphere, Vector3::new(0.035, 0.035, 0.035));
         let gravity = Unit::new_normalize(Vector3::new(0.0, 0.9, 0.3));
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: gravity,
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 300, seed: 0 },
-        };
+        let input = GeneratorInput { gravity_in_object: gravity, ..plain_input(&f, 300) };
         let grasps = generate(&input);
         assert_eq!(grasps.len(), 300);
         for g in &grasps {
@@ -218,17 +205,8 @@ mod tests {
     /// close along x (its length) or along z (across it); each is checked
     /// to lie on the ellipsoid, point at its centre and close along an axis.
     fn closings_of_a_lying_fruit(h: Vector3<f64>) -> (usize, usize) {
-        let f = ObjectFrame { family: ShapeFamily::Sphere, scene_from_object: Isometry3::identity(), half_extents: h };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: 300, seed: 0 },
-        };
+        let f = frame_at_origin(ShapeFamily::Sphere, h);
+        let input = plain_input(&f, 300);
         let grasps = generate(&input);
         assert_eq!(grasps.len(), 300);
         let (mut along_length, mut across_length) = (0, 0);

@@ -123,9 +123,10 @@ pub fn handle_range(points_in_object: &[Point3<f64>], half_length: f64) -> (f64,
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::grasp::{ObjectFrame, SamplingDensity};
+    use crate::grasp::test_inputs::{frame_at_origin, plain_input};
+    use crate::grasp::SamplingDensity;
     use crate::shape_family::ShapeFamily;
-    use nalgebra::{Isometry3, Matrix3, Vector3};
+    use nalgebra::{Matrix3, Vector3};
 
     /// A screwdriver along y: handle (radius 15 mm) on y in [0, 0.1], shaft
     /// (radius 3 mm) on y in [-0.1, 0].
@@ -147,21 +148,8 @@ mod tests {
         let points = screwdriver_points();
         let (lo, hi) = handle_range(&points, 0.1);
         assert!((lo - 0.0).abs() < 1e-12 && (hi - 0.1).abs() < 1e-12, "handle [{lo}, {hi}]");
-        let f = ObjectFrame {
-            family: ShapeFamily::Tool,
-            scene_from_object: Isometry3::identity(),
-            half_extents: Vector3::new(0.015, 0.1, 0.015),
-        };
-        let input = GeneratorInput {
-            frame: &f,
-            class: "",
-            points_in_object: &points,
-            gravity_in_object: Vector3::z_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity::default(),
-        };
+        let f = frame_at_origin(ShapeFamily::Tool, Vector3::new(0.015, 0.1, 0.015));
+        let input = GeneratorInput { points_in_object: &points, gravity_in_object: Vector3::z_axis(), density: SamplingDensity::default(), ..plain_input(&f, 400) };
         let grasps = generate(&input);
         assert!(grasps.len() >= 300);
         for g in &grasps {
