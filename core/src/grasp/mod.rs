@@ -127,35 +127,6 @@ impl GeneratorInput<'_> {
     }
 }
 
-/// What the generators' tests share.
-#[cfg(test)]
-pub(crate) mod test_inputs {
-    use super::{GeneratorInput, ObjectFrame, SamplingDensity};
-    use crate::shape_family::ShapeFamily;
-    use nalgebra::{Isometry3, Vector3};
-
-    /// The aligned frame of a `family` object at the origin with these half extents.
-    pub fn frame_at_origin(family: ShapeFamily, half_extents: Vector3<f64>) -> ObjectFrame {
-        ObjectFrame { family, scene_from_object: Isometry3::identity(), half_extents }
-    }
-
-    /// A generator input for `frame`: no class, no points, gravity along +y,
-    /// no camera, the xArm Gripper's 40 mm depth and 85 mm stroke, `candidates`
-    /// per object.
-    pub fn plain_input(frame: &ObjectFrame, candidates: usize) -> GeneratorInput<'_> {
-        GeneratorInput {
-            frame,
-            class: "",
-            points_in_object: &[],
-            gravity_in_object: Vector3::y_axis(),
-            viewpoint_in_object: None,
-            max_depth_m: 0.04,
-            stroke_m: 0.085,
-            density: SamplingDensity { candidates_per_object: candidates, seed: 0 },
-        }
-    }
-}
-
 /// Least gap between the palm and the object's surface at the grasp, metres
 /// **(decision, beyond the thesis)**: a depth of r (Alg. 2, 3, 8) leaves the
 /// palm face only 40 mm - r behind the surface, which a box a few
@@ -213,4 +184,33 @@ pub(crate) fn circle_grid(n: usize) -> (usize, usize) {
     let levels = ((n as f64 / 3.0).sqrt().round() as usize).max(1);
     let per_circle = n.div_ceil(levels).max(1);
     (levels, per_circle)
+}
+
+/// What the generators' tests share.
+#[cfg(test)]
+pub(crate) mod test_inputs {
+    use super::{GeneratorInput, ObjectFrame, SamplingDensity};
+    use crate::shape_family::ShapeFamily;
+    use nalgebra::{Isometry3, Vector3};
+
+    /// The aligned frame of a `family` object at the origin with these half extents.
+    pub fn frame_at_origin(family: ShapeFamily, half_extents: Vector3<f64>) -> ObjectFrame {
+        ObjectFrame { family, scene_from_object: Isometry3::identity(), half_extents }
+    }
+
+    /// A generator input for `frame`: no class, no points, gravity along +y,
+    /// no camera, the xArm Gripper's 40 mm depth and 85 mm stroke, `candidates`
+    /// per object.
+    pub fn plain_input(frame: &ObjectFrame, candidates: usize) -> GeneratorInput<'_> {
+        GeneratorInput {
+            frame,
+            class: "",
+            points_in_object: &[],
+            gravity_in_object: Vector3::y_axis(),
+            viewpoint_in_object: None,
+            max_depth_m: 0.04,
+            stroke_m: 0.085,
+            density: SamplingDensity { candidates_per_object: candidates, seed: 0 },
+        }
+    }
 }
