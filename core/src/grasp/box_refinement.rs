@@ -57,7 +57,12 @@
 //!   ([`refine_circle_geometrically`]: on the near half a camera sees,
 //!   Kasa's circle came out 5 mm small on a 29 mm can). A large cylinder half hidden behind a
 //!   neighbour had RCV's box 7-8 mm narrow and off its axis, which put a
-//!   side pinch's finger inside it.
+//!   side pinch's finger inside it. A cylinder's box floating over the
+//!   table with nothing under it is first stood on the table
+//!   ([`stood_on_the_table`]), which shows whether it stands; one whose
+//!   longest edge leans from gravity by 10 to 30 degrees
+//!   ([`LEANING_TOLERANCE_DEG`]) is stood up on the same circle, taken where
+//!   the seen arc bulges enough to give its radius ([`MIN_SAGITTA_M`]).
 //! - **Box** (phone, book, medicine box): a box standing on one of its faces
 //!   is rebuilt on its footprint, the smallest rectangle holding the points
 //!   in its upper half ([`FOOTPRINT_HEIGHT_FRACTION`]; see
@@ -157,10 +162,16 @@ pub fn refine_box_among(
         ShapeFamily::Sphere => fit_upright(&near, &frame, bbox, table, Band::Middle),
         ShapeFamily::Container => fit_upright(&near, &frame, bbox, table, Band::Rim),
         ShapeFamily::Ring if lies_flat(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::RingFace),
-        ShapeFamily::Cylinder if stands_upright(bbox, &g) => {
-            fit_upright(&near, &frame, bbox, table, Band::Body).or_else(|| stood_on_the_table(bbox, &g, table, neighbours))
+        ShapeFamily::Cylinder => {
+            // A box floating over the table has its lower part hidden: stood on the table, it may show that it stands.
+            let grounded = stood_on_the_table(bbox, &g, table, neighbours);
+            match grounded.filter(|b| stands_upright(b, &g)) {
+                Some(standing) => fit_upright(&near, &upright_frame(&standing, &g), &standing, table, Band::Body).or(grounded),
+                None if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body).or(grounded),
+                None if leans_from_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::LeaningBody),
+                None => fit_lying_round(&near, bbox, &g, table, LyingYaw::Box),
+            }
         }
-        ShapeFamily::Cylinder => fit_lying_round(&near, bbox, &g, table, LyingYaw::Box),
         ShapeFamily::Box => fit_footprint(&near, &frame, bbox, table, neighbours),
         ShapeFamily::Tool => fit_lying_round(&near, bbox, &g, table, LyingYaw::Points),
         ShapeFamily::Curved => level_lying_fruit(&near, bbox, &g, table, neighbours),
@@ -198,26 +209,45 @@ fn stands_upright(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
     vertical == bbox.size.imax() || bbox.size[a].max(bbox.size[b]) <= ROUND_TOP_RATIO * bbox.size[a].min(bbox.size[b])
 }
 
+/// A cylinder's box whose longest edge is within this angle of gravity, but
+/// not within [`UPRIGHT_TOLERANCE_DEG`], leans from standing, degrees
+/// **(decision)**: a cylinder on the table stands or lies, so the lean is
+/// RCV's. Its box of a water bottle 65 mm across, of which a neighbour in
+/// front left a strip 33 mm wide in view, leaned 23 degrees and came 115 mm
+/// wide, wider than the stroke (seed 4061 of the occluded trials).
+pub const LEANING_TOLERANCE_DEG: f64 = 30.0;
+
+/// Whether the box's longest edge leans from gravity by more than
+/// [`UPRIGHT_TOLERANCE_DEG`] and at most [`LEANING_TOLERANCE_DEG`].
+fn leans_from_upright(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
+    let cos = bbox.rotation.matrix().column(bbox.size.imax()).dot(g).abs();
+    cos < UPRIGHT_TOLERANCE_DEG.to_radians().cos() && cos >= LEANING_TOLERANCE_DEG.to_radians().cos()
+}
+
 /// A ring's axis (its box's shortest edge) within this angle of gravity
 /// counts as lying flat, degrees: a tape standing on its edge has its axis
 /// level, and RCV's box of a half-hidden ring can tilt by some degrees.
 pub const RING_FLAT_TOLERANCE_DEG: f64 = 30.0;
 
-/// Below a standing cylinder's box this far, a neighbour's box holds it up, metres.
+/// A neighbour's box whose top is within this of a floating cylinder's box's bottom holds it up, metres.
 pub const HELD_UP_BY_M: f64 = 0.01;
 
-/// A standing cylinder's box whose body band holds too few points for a
-/// circle, grown down onto the table however high it floats **(decision,
-/// beyond the thesis)**, unless another detection's box lies under it
-/// ([`HELD_UP_BY_M`]): the points then start above the band, so a neighbour
-/// in front hides the cylinder's lower part, and nothing but the table holds
-/// it up. A pill bottle 66 mm tall seen over its top 31 mm was boxed 40 mm
-/// tall; the grasp at that box's centre closed on its cap (seed 4094).
-/// `None` where the box does not float or something lies under it.
+/// A cylinder's box grown down onto the table however high it floats
+/// **(decision, beyond the thesis)**, unless another detection's box holds
+/// it up: reaches to within [`HELD_UP_BY_M`] under its bottom, and not
+/// [`HELD_UP_BY_M`] into it. A neighbour in front then hides the cylinder's
+/// lower part, and nothing but the table holds it up. A pill bottle 66 mm
+/// tall seen over its top 31 mm was boxed 40 mm tall; the grasp at that
+/// box's centre closed on its cap (seed 4094). One seen over a large
+/// cylinder lying in front of it was boxed as lying, 48 mm high and 65 mm
+/// deep, 34 mm over the table, and the lying cylinder's box, 19 mm too long,
+/// reached under it to 96 mm (seed 4009). `None` where the box does not
+/// float or something holds it up.
 fn stood_on_the_table(bbox: &OrientedBox3, g: &Vector3<f64>, table: &TablePlane, neighbours: &[OrientedBox3]) -> Option<OrientedBox3> {
     let gap = table.lowest_height_of_box(&bbox.pose(), &(bbox.size / 2.0));
-    let under = bbox.center + g * (table.height(&bbox.center) - gap / 2.0).max(0.0);
-    let held_up = neighbours.iter().any(|n| n.grown(HELD_UP_BY_M).contains(&under));
+    let bottom = bbox.center + g * (table.height(&bbox.center) - gap).max(0.0);
+    let inside = bottom - g * HELD_UP_BY_M;
+    let held_up = neighbours.iter().any(|n| n.grown(HELD_UP_BY_M).contains(&bottom) && !n.contains(&inside));
     (gap > MAX_TABLE_GAP_M && !held_up).then(|| grown_down_to_table(bbox, g, table, f64::INFINITY))
 }
 
@@ -256,6 +286,30 @@ fn horizontal_half_extent(bbox: &OrientedBox3, frame: &Rotation3<f64>) -> f64 {
         .map(|i| bbox.size[i] / 2.0)
         .fold(0.0, f64::max)
         .max(bbox.size.min() / 2.0)
+}
+
+/// A circle through the seen arc of a leaning cylinder's body is taken
+/// only where the arc bulges at least this much from its chord, metres
+/// **(decision)**: about twice the simulated camera's depth noise. A flat
+/// face's points give none, and any radius.
+pub const MIN_SAGITTA_M: f64 = 0.003;
+
+/// How far an arc of a circle of `radius` bulges from its chord of half
+/// length `half_chord` (the whole radius where the chord is a diameter or
+/// longer).
+fn sagitta(radius: f64, half_chord: f64) -> f64 {
+    radius - (radius * radius - half_chord * half_chord).max(0.0).sqrt()
+}
+
+/// Half the largest distance between two of `points`.
+fn half_spread(points: &[(f64, f64)]) -> f64 {
+    let mut largest: f64 = 0.0;
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            largest = largest.max((a.0 - b.0).hypot(a.1 - b.1));
+        }
+    }
+    largest / 2.0
 }
 
 fn plausible(radius: f64, reference: f64, ratio: f64) -> bool {
@@ -297,6 +351,8 @@ enum Band {
     /// From [`BODY_BAND`]'s lower to its upper fraction of the height: an
     /// upright cylinder's body, under a bottle's shoulder and a jar's lid.
     Body,
+    /// The same band of a cylinder whose box leans ([`leans_from_upright`]).
+    LeaningBody,
 }
 
 /// The object stood upright: its top from the points, its bottom on the
@@ -315,13 +371,13 @@ fn fit_upright(
             let half = (MIDDLE_BAND_FRACTION * top).max(0.003);
             (top / 2.0 - half, top / 2.0 + half)
         }
-        Band::Body => (BODY_BAND.0 * top, BODY_BAND.1 * top),
+        Band::Body | Band::LeaningBody => (BODY_BAND.0 * top, BODY_BAND.1 * top),
     };
     let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= lo && q.z <= hi).map(|q| (q.x, q.y)).collect();
     let (cx, cy, radius) = fit_circle(&ring)?;
     let (cx, cy, radius) = match band {
         Band::Middle => recentre_on_fruit_centre(&local, top, &ring, (cx, cy, radius)),
-        Band::Body => refine_circle_geometrically(&ring, (cx, cy, radius)),
+        Band::Body | Band::LeaningBody => refine_circle_geometrically(&ring, (cx, cy, radius)),
         Band::Rim | Band::RingFace => {
             let camera = table_coords(&Point3::origin(), frame, table);
             let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y));
@@ -335,9 +391,14 @@ fn fit_upright(
     let reference = horizontal_half_extent(bbox, frame);
     let ratio = match band {
         Band::Rim => RIM_PLAUSIBLE_RATIO,
-        Band::RingFace | Band::Middle | Band::Body => PLAUSIBLE_RATIO,
+        Band::RingFace | Band::Middle | Band::Body | Band::LeaningBody => PLAUSIBLE_RATIO,
     };
-    if !plausible(radius, reference, ratio) {
+    let fits = match band {
+        // A leaning box's level edges are not the section's: the seen arc itself must be curved enough to give the radius.
+        Band::LeaningBody => radius <= ratio * reference && sagitta(radius, half_spread(&ring)) >= MIN_SAGITTA_M,
+        _ => plausible(radius, reference, ratio),
+    };
+    if !fits {
         return None;
     }
     let start = table_coords(&bbox.center, frame, table);
@@ -1665,9 +1726,58 @@ mod tests {
         // Standing on a book 35 mm thick, the same box is left where it is.
         let book = OrientedBox3 { center: Point3::new(0.0, 0.5 - 0.0175, 0.5), size: Vector3::new(0.2, 0.035, 0.15), rotation: Rotation3::identity() };
         assert_eq!(refine(&over_45_mm, &seen, &[book]), seen);
+        // A neighbour's box reaching 6 cm above the box's bottom does not hold it up: it is only too long.
+        let through = OrientedBox3 { center: Point3::new(0.0, 0.5 - 0.045, 0.5), size: Vector3::new(0.2, 0.09, 0.15), ..book };
+        assert_eq!(refine(&over_45_mm, &seen, &[through]), stood);
         // A box whose level edges differ by more than a round top's is a lying cylinder's, not refitted as standing.
         let lying = OrientedBox3 { size: Vector3::new(0.066, 0.030, 0.038), ..seen };
         assert!(refine(&over_36_mm, &lying, &[]).size.y < 0.04);
+        // Where it stands once it is stood on the table, it is refitted so: RCV's box of a pill bottle seen
+        // over a lying neighbour came 48 mm high and 65 mm deep, 34 mm over the table (seed 4009 of the occluded trials).
+        let floating = OrientedBox3 { size: Vector3::new(0.052, 0.030, 0.040), ..seen };
+        let grounded = refine(&over_36_mm, &floating, &[]);
+        assert!((grounded.size - Vector3::new(0.037, 0.066, 0.037)).abs().max() < 5e-4, "{:?}", grounded.size);
+        assert!((grounded.center - (axis - Vector3::y() * 0.033)).norm() < 5e-4, "{:?}", grounded.center);
+    }
+
+    #[test]
+    fn a_standing_bottle_whose_box_leans_is_stood_up_on_its_bodys_circle() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        // A water bottle 243 mm tall and 65 mm across standing at depth 0.5, of
+        // which a neighbour in front leaves a strip 34 mm wide in view (the
+        // azimuths within 31 degrees of the camera's), with 1 mm of depth noise.
+        let (radius, height) = (0.0325, 0.243);
+        let axis = Point3::new(0.0, 0.5, 0.5);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let noise = Normal::new(0.0, 0.001).expect("a spread");
+        let towards_camera = |p: &Point3<f64>| {
+            let radial = Vector3::new(p.x - axis.x, 0.0, p.z - axis.z).normalize();
+            radial.dot(&-Vector3::new(axis.x, 0.0, axis.z).normalize())
+        };
+        let points: Vec<Point3<f64>> = seen_bottle_side(&axis, (radius, 0.68, 0.013), height, 120, 0.0)
+            .into_iter()
+            .filter(|p| towards_camera(p) >= 31f64.to_radians().cos())
+            .map(|p| p + p.coords.normalize() * noise.sample(&mut rng))
+            .collect();
+        // RCV's box of the strip: leaning 23 degrees, 115 mm wide and 207 mm tall, 24 mm off the axis.
+        let lean = Rotation3::from_axis_angle(&Vector3::z_axis(), -23f64.to_radians());
+        let leaning = OrientedBox3 {
+            center: axis + Vector3::new(0.024, -0.14, 0.0),
+            size: Vector3::new(0.115, 0.207, 0.115),
+            rotation: lean,
+        };
+        let done = refine_box_with_points(&leaning, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
+        assert_eq!(axis_along(&done, &Vector3::y()), 1);
+        assert!(done.rotation.matrix().column(1).dot(&Vector3::y()).abs() > 1.0 - 1e-9, "stood up: {:?}", done.rotation);
+        let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
+        assert!(off < 3e-3, "{:?} is {off} m off the axis", done.center);
+        assert!((done.size.x - 2.0 * radius).abs() < 4e-3 && (done.size.z - 2.0 * radius).abs() < 4e-3, "the body: {:?}", done.size);
+        assert!((done.size.y - height).abs() < 3e-3, "its height: {:?}", done.size);
+        // A flat face's points in the same box give no curvature to fit: the box is kept.
+        let face: Vec<Point3<f64>> =
+            (0..=30).flat_map(|i| (0..=60).map(move |k| Point3::new(0.001 * f64::from(i) - 0.015, 0.5 - 0.004 * f64::from(k), 0.468))).collect();
+        assert_eq!(refine_box_with_points(&leaning, ShapeFamily::Cylinder, &face, &Vector3::y(), Some(&table())), leaning);
     }
 
     #[test]

@@ -32,7 +32,12 @@
 //! Every other detection is an obstacle (Eq. 6.4 and the collision check),
 //! except one whose box holds the target's own seen points
 //! ([`holds_the_points`]): two solid objects cannot share that space, so such
-//! a box is the target detected twice or a box that spans it. When Eq. 6.4
+//! a box is the target detected twice or a box that spans it. Where the
+//! points lie at one end of it, the box is only too long there, and it is
+//! cut back to clear them and stays an obstacle ([`trimmed_clear_of`]). A
+//! box partly hidden ([`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`]) has sides the
+//! camera did not see whole, so its grasps open the fingers to the stroke
+//! wherever that clears everything. When Eq. 6.4
 //! drops every candidate, those it alone dropped are kept if the gripper
 //! collision check clears them ([`GoalGraspConfig::near_neighbour_fallback`]);
 //! when still none is kept, those whose gripper hit another object's box are
@@ -84,6 +89,11 @@ pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
 /// A target more of whose outline than this borders something nearer
 /// ([`SceneObject::hidden_outline`]) keeps the score order: the grasps
 /// clearing the neighbours are not put first ([`GoalGraspConfig::neighbour_clearance_m`]).
+/// A box's grasps then open the fingers to the stroke wherever that passes
+/// the collision check and the seen surface **(decision, beyond the
+/// thesis)**: RCV's box of a medicine box of which only a corner showed
+/// behind a large box came 41 mm wide for 54, and the finger opened 3 cm
+/// wider than that came down on it (seed 4050 of the occluded trials).
 pub const MAX_HIDDEN_OUTLINE_FOR_CLEARANCE: f64 = 0.15;
 
 /// Default [`GoalGraspConfig::near_neighbour_opening_margin_m`], metres.
@@ -613,12 +623,18 @@ pub(crate) fn filter_and_score(
         .table
         .or_else(|| TablePlane::under_boxes(objects.iter().map(|o| &o.bbox).filter(|b| finite_box(b)), &gravity));
     let target_points = points_off_table(&object.points, table.as_ref());
-    let (holding_the_target, others): (Vec<_>, Vec<(usize, &OrientedBox3)>) = objects
-        .iter()
-        .enumerate()
-        .filter(|(i, o)| *i != index && finite_box(&o.bbox))
-        .map(|(i, o)| (i, &o.bbox))
-        .partition(|(_, b)| holds_the_points(b, &target_points));
+    let neighbours = objects.iter().enumerate().filter(|(i, o)| *i != index && finite_box(&o.bbox));
+    let (mut others, mut holding_the_target) = (Vec::new(), 0);
+    for (i, o) in neighbours {
+        if !holds_the_points(&o.bbox, &target_points) {
+            others.push((i, o.bbox));
+        } else if let Some(trimmed) = trimmed_clear_of(&o.bbox, &target_points) {
+            others.push((i, trimmed));
+        } else {
+            holding_the_target += 1;
+        }
+    }
+    let others: Vec<(usize, &OrientedBox3)> = others.iter().map(|(i, b)| (*i, b)).collect();
     let world = config.check_collisions.then(|| {
         CollisionWorld::new(config.collision, table, others.iter().copied(), target).with_seen_surface(
             &context.seen_surface,
@@ -629,7 +645,7 @@ pub(crate) fn filter_and_score(
 
     let mut counts = RejectionCounts {
         generated: candidates.len(),
-        neighbours_holding_the_target: holding_the_target.len(),
+        neighbours_holding_the_target: holding_the_target,
         ..RejectionCounts::default()
     };
     let mut feasible = Vec::with_capacity(candidates.len());
@@ -644,9 +660,19 @@ pub(crate) fn filter_and_score(
         grasp.score = stability(&grasp, &object.bbox, config.stability_alpha) * object.score;
         grasp
     };
-    for mut grasp in candidates {
-        if let Some(table) = &table {
-            grasp = fit_depth_to_table(&grasp, table, &config.collision);
+    let fitted_to_table = |grasp: Grasp| match &table {
+        Some(table) => fit_depth_to_table(&grasp, table, &config.collision),
+        None => grasp,
+    };
+    // A box partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
+    let open_wide = unsure && family == Some(ShapeFamily::Box);
+    for candidate in candidates {
+        let mut grasp = fitted_to_table(candidate);
+        if let Some(world) = world.as_ref().filter(|_| open_wide) {
+            let wide = fitted_to_table(Grasp { opening_margin_m: Some(config.collision.gripper.stroke_m - candidate.width), ..candidate });
+            if world.check(&wide).is_ok() && world.check_seen_surface(&wide).is_ok() {
+                grasp = wide;
+            }
         }
         let verdict = config
             .filters
@@ -811,6 +837,46 @@ pub fn holds_the_points(neighbour: &OrientedBox3, points: &[Point3<f64>]) -> boo
     let inside = points.iter().filter(|p| neighbour.contains(p)).count();
     inside as f64 >= HOLDS_TARGET_FRACTION * points.len() as f64
 }
+
+/// A box holding the target's points is cut back to clear them where that
+/// takes at most this share off its edge **(decision, beyond the thesis)**.
+pub const MAX_TRIMMED_SHARE: f64 = 0.25;
+
+/// `neighbour` (a box that [`holds_the_points`] of the target) cut back at
+/// one face to just short of the `points` inside it, at the face that takes
+/// the least of its edge off, where that is at most [`MAX_TRIMMED_SHARE`]
+/// of the edge; `None` where no face does (the target seen twice, or a box
+/// spanning it) and the box is no obstacle. RCV's box of a large cylinder
+/// lying with one end 9 mm from a half-hidden pill bottle came 19 mm too long
+/// at that end and held the bottle's seen points; left out, nothing stood
+/// for that end, and the pinch closing towards it put a finger on it
+/// (seed 4009 of the occluded trials).
+pub fn trimmed_clear_of(neighbour: &OrientedBox3, points: &[Point3<f64>]) -> Option<OrientedBox3> {
+    let to_box = neighbour.pose().inverse();
+    let inside: Vec<Vector3<f64>> = points.iter().filter(|p| neighbour.contains(p)).map(|p| (to_box * p).coords).collect();
+    if inside.is_empty() {
+        return Some(*neighbour);
+    }
+    let half = neighbour.size / 2.0;
+    // For each axis and side, how far the face moves in to clear the points.
+    let (axis, side, cut) = (0..3)
+        .flat_map(|i| [1.0, -1.0].map(|side: f64| (i, side)))
+        .map(|(i, side)| {
+            let nearest = inside.iter().map(|q| side * q[i]).fold(f64::INFINITY, f64::min);
+            (i, side, half[i] - nearest + TRIM_CLEARANCE_M)
+        })
+        .min_by(|a, b| (a.2 / neighbour.size[a.0]).total_cmp(&(b.2 / neighbour.size[b.0])))?;
+    if cut > MAX_TRIMMED_SHARE * neighbour.size[axis] {
+        return None;
+    }
+    let mut trimmed = *neighbour;
+    trimmed.size[axis] -= cut;
+    trimmed.center -= neighbour.rotation.matrix().column(axis) * (side * cut / 2.0);
+    Some(trimmed)
+}
+
+/// A trimmed box's face stops this far short of the target's points, metres.
+pub const TRIM_CLEARANCE_M: f64 = 0.001;
 
 /// Least height of the gripper above the table at the grasp, metres.
 pub const TABLE_CLEARANCE_M: f64 = 0.002;
@@ -1201,8 +1267,22 @@ mod tests {
             let hidden = [objects[0].clone().with_hidden_outline(Some(share)), objects[1].clone()];
             object_grasps(&hidden, 0, &context(), &config, &AnyPoseReachable).expect("graspable").grasps
         };
-        assert_eq!(with_outline(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE + 0.1), plain.grasps);
+        let hidden = with_outline(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE + 0.1);
+        assert_eq!(hidden.len(), plain.grasps.len());
+        for (h, p) in hidden.iter().zip(&plain.grasps) {
+            assert_eq!((h.rotation, h.translation, h.score), (p.rotation, p.translation, p.score));
+        }
         assert_eq!(with_outline(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE - 0.1), cleared.grasps);
+        // Its sides not seen whole, the box's fingers open to the stroke wherever that clears the wall.
+        let stroke = config.collision.gripper.stroke_m;
+        let wide = |g: &Grasp| Grasp { opening_margin_m: Some(stroke - g.width), ..*g };
+        assert!(hidden.iter().any(|g| g.opening_margin_m.is_some()));
+        for g in &hidden {
+            match g.opening_margin_m {
+                Some(_) => assert!(config.collision.opening_of(g) == stroke && world.check(g).is_ok()),
+                None => assert!(world.check(&wide(g)).is_err()),
+            }
+        }
     }
 
     #[test]
@@ -1337,6 +1417,59 @@ mod tests {
         let next_to = object_grasps(&[apple, beside], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable).expect("apple");
         assert_eq!(next_to.counts.neighbours_holding_the_target, 0);
         assert!(next_to.counts.too_close + next_to.counts.collision_with_other_object > 0);
+    }
+
+    #[test]
+    fn a_neighbours_box_reaching_into_the_targets_points_at_one_end_is_cut_back_to_clear_them() {
+        // A box 200 x 100 x 100 mm at the origin; the target's points from x = 80 to 120 mm, 20 mm across.
+        let neighbour = OrientedBox3 { center: Point3::origin(), size: Vector3::new(0.2, 0.1, 0.1), rotation: Rotation3::identity() };
+        let points: Vec<Point3<f64>> =
+            (0..=40).flat_map(|i| (0..=4).map(move |k| Point3::new(0.08 + 0.001 * f64::from(i), 0.005 * f64::from(k) - 0.01, 0.0))).collect();
+        assert!(holds_the_points(&neighbour, &points));
+        // Its +x face moves in to 1 mm short of x = 80 mm: 21 mm off its 200.
+        let trimmed = trimmed_clear_of(&neighbour, &points).expect("one end");
+        assert!((trimmed.size - Vector3::new(0.179, 0.1, 0.1)).norm() < 1e-12, "{:?}", trimmed.size);
+        assert!((trimmed.center - Point3::new(-0.0105, 0.0, 0.0)).norm() < 1e-12, "{:?}", trimmed.center);
+        assert!(!points.iter().any(|p| trimmed.contains(p)));
+        // The same box turned: the cut is along its own axis.
+        let turn = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.6);
+        let turned = OrientedBox3 { rotation: turn, ..neighbour };
+        let turned_points: Vec<Point3<f64>> = points.iter().map(|p| turn * p).collect();
+        let cut = trimmed_clear_of(&turned, &turned_points).expect("one end");
+        assert!((cut.size - trimmed.size).norm() < 1e-12 && (cut.center - turn * trimmed.center).norm() < 1e-12);
+        // Points reaching 60 mm in (30% of the edge) or through the middle: no cut keeps the box.
+        let deep: Vec<Point3<f64>> = points.iter().map(|p| p - Vector3::x() * 0.04).collect();
+        assert!(trimmed_clear_of(&neighbour, &deep).is_none());
+        let through: Vec<Point3<f64>> = (0..=20).map(|i| Point3::new(0.01 * f64::from(i) - 0.1, 0.0, 0.0)).collect();
+        assert!(trimmed_clear_of(&neighbour, &through).is_none());
+    }
+
+    #[test]
+    fn a_neighbour_cut_back_from_the_target_stays_an_obstacle_to_its_grasps() {
+        // A bottle standing at the origin (70 mm across, 200 mm tall), its seen
+        // front half; a box 150 mm tall lying along x whose end RCV put 10 mm
+        // past the bottle's axis: it holds a third of the bottle's points.
+        let bottle = resting("water_bottle", 0.0, Vector3::new(0.07, 0.2, 0.07));
+        let centre = bottle.bbox.center;
+        let points: Vec<Point3<f64>> = (0..=40)
+            .flat_map(|i| {
+                let a = std::f64::consts::PI * f64::from(i) / 40.0;
+                (0..10).map(move |k| centre + Vector3::new(0.035 * a.cos(), 0.015 * f64::from(k) - 0.07, -0.035 * a.sin()))
+            })
+            .collect();
+        let long_box = resting("large_box", 0.11, Vector3::new(0.2, 0.15, 0.09));
+        assert!(holds_the_points(&long_box.bbox, &points));
+        let bottle = bottle.with_points(points);
+        let found = object_grasps(&[bottle, long_box.clone()], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable).expect("bottle");
+        assert_eq!(found.counts.neighbours_holding_the_target, 0, "cut back, not left out");
+        // Every grasp clears the box where it really ends, 5 mm clear of the bottle.
+        let real_end = OrientedBox3 { center: Point3::new(0.14, long_box.bbox.center.y, 0.8), ..long_box.bbox };
+        let config = GoalGraspConfig::default();
+        let world = CollisionWorld::new(config.collision, context().table, [(1, &real_end)], TargetShape::None);
+        assert!(!found.grasps.is_empty());
+        for grasp in &found.grasps {
+            assert!(world.check(grasp).is_ok(), "{grasp:?} hits the box");
+        }
     }
 
     #[test]
