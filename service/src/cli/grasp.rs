@@ -13,11 +13,11 @@ use handover_core::grasp::{
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table, turned_to_seen_footprint};
 use handover_core::occlusion::occluded_outline_fraction;
-use handover_core::grasp::unrefined_box::unrefined_object_box;
+use handover_core::grasp::unrefined_box::{MIN_POINTS as MIN_REBUILT_POINTS, unrefined_object_box};
 use handover_core::gripper_geometry::XARM_GRIPPER;
 use handover_core::onnx_detector::CameraAndViewDetectors;
 use handover_core::rcv::recursion::{Detection3d, Rcv};
-use handover_core::rcv::resegmentation::resegmented_points;
+use handover_core::rcv::resegmentation::{NEIGHBOUR_MARGIN_M, resegmented_points};
 use crate::robot::perception::{Perception, SimPerception, detection_points, seen_surface};
 use handover_core::{BoxRecord, CameraIntrinsics, OrientedBox3, RgbdFrame, ShapeFamily};
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
@@ -95,7 +95,11 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 /// ([`resegmented_points`]: the padded camera-image box's points in the final
 /// box, less a neighbour's) and the share of their outline that borders something
 /// nearer ([`SceneObject::hidden_outline`]), a box RCV could not refine rebuilt from its
-/// points ([`unrefined_object_box`]), round objects' boxes completed on the unseen side,
+/// points ([`unrefined_object_box`]; its frustum's, less those within [`NEIGHBOUR_MARGIN_M`]
+/// of a refined neighbour's box where [`MIN_REBUILT_POINTS`] are left: a water bottle and a
+/// large cylinder half hidden behind a large box and a larger cylinder had boxes rebuilt on
+/// the object in front, wider than the stroke, seeds 4013 and 4020 of the occluded trials),
+/// round objects' boxes completed on the unseen side,
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
@@ -111,8 +115,21 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
         .map(|(index, d)| {
             let others: Vec<OrientedBox3> =
                 detections.iter().enumerate().filter(|(other, _)| *other != index).map(|(_, o)| o.box_in_camera).collect();
-            // A box RCV refined takes its points afresh from the frame; one it could not keeps its frustum's.
-            let points = if d.steps > 0 { resegmented_points(frame, d, &others) } else { detection_points(frame, d) };
+            // A box RCV refined takes its points afresh from the frame; one it could not keeps its frustum's,
+            // less those a refined neighbour's box holds where enough are left.
+            let points = if d.steps > 0 {
+                resegmented_points(frame, d, &others)
+            } else {
+                let refined: Vec<OrientedBox3> = detections
+                    .iter()
+                    .enumerate()
+                    .filter(|(other, o)| *other != index && o.steps > 0)
+                    .map(|(_, o)| o.box_in_camera.grown(NEIGHBOUR_MARGIN_M))
+                    .collect();
+                let frustum = detection_points(frame, d);
+                let unclaimed: Vec<Point3<f64>> = frustum.iter().copied().filter(|p| !refined.iter().any(|b| b.contains(p))).collect();
+                if unclaimed.len() >= MIN_REBUILT_POINTS { unclaimed } else { frustum }
+            };
             let hidden_outline = occluded_outline_fraction(&frame.depth_m, &d.pixels);
             // A detection RCV could not refine spans its whole frustum: its box is rebuilt from its points,
             // then completed and refined as RCV's own (a half-hidden pill bottle's rebuilt box held only
@@ -1127,6 +1144,38 @@ mod tests {
         assert!(level(&rebuilt).1 < 0.75 * diameter, "{:?} for a cylinder {diameter} m across", level(&rebuilt));
         let (long, short) = level(&planned);
         assert!((long - diameter).abs() < 4e-3 && (short - diameter).abs() < 4e-3, "{long} x {short} for a cylinder {diameter} m across");
+    }
+
+    #[test]
+    fn a_detection_rcv_could_not_refine_is_rebuilt_from_the_points_its_refined_neighbours_do_not_hold() {
+        // A standing cylinder half hidden behind another, its detection one RCV could not refine
+        // whose pixels are its camera-image box's: the cylinder in front fills much of them.
+        let request = SceneRequest {
+            classes: vec![ObjectClass::SmallCylinder, ObjectClass::LargeCylinder],
+            target_occlusion: Some(0.5),
+            ..SceneRequest::new(12, 2)
+        };
+        let scene = generate(&request).expect("scene").scene;
+        let base_from_camera = scene.camera.base_from_camera;
+        let context = scene_context(&base_from_camera, scene.table.height);
+        let mut perception = SimPerception::new(SimCell::new(scene.clone(), request.seed), rcv_config(None, Some(&base_from_camera)).expect("config"));
+        let perceived = perception.perceive(None).expect("perceives");
+        let target = scene.object(TARGET_ID).expect("target");
+        let found = perceived.detections.iter().find(|d| d.class == target.class.name()).expect("the target is detected");
+        let front = perceived.detections.iter().find(|d| d.class != target.class.name() && d.steps > 0).expect("the cylinder in front");
+        let b = &found.image_box;
+        let pixels: Vec<(u32, u32)> =
+            (b.y_min.floor() as u32..b.y_max.ceil() as u32).flat_map(|v| (b.x_min.floor() as u32..b.x_max.ceil() as u32).map(move |u| (u, v))).collect();
+        let unrefined = Detection3d { converged: false, steps: 0, pixels, ..found.clone() };
+        let in_front: usize = detection_points(&perceived.frame, &unrefined).iter().filter(|p| front.box_in_camera.contains(p)).count();
+        assert!(in_front > 100, "the cylinder in front shows in the target's pixels ({in_front} points)");
+        let planned = scene_objects(&perceived.frame, &[unrefined, front.clone()], &context)[0].bbox.transformed(&base_from_camera);
+        let truth = target.box_in_base();
+        let (long, short) = footprint(&planned);
+        let diameter = target.size.x;
+        assert!((long - diameter).abs() < 5e-3 && (short - diameter).abs() < 5e-3, "{long} x {short} for a cylinder {diameter} m across");
+        let off = (planned.center - truth.center).xy().norm();
+        assert!(off < 5e-3, "{off} m off the cylinder's axis");
     }
 
     #[test]
