@@ -166,7 +166,8 @@ pub fn refine_box_among(
             // A box floating over the table has its lower part hidden: stood on the table, it may show that it stands.
             let grounded = stood_on_the_table(bbox, &g, table, neighbours);
             match grounded.filter(|b| stands_upright(b, &g)) {
-                Some(standing) => fit_upright(&near, &upright_frame(&standing, &g), &standing, table, Band::Body).or(grounded),
+                // Grown along its vertical axis, it keeps the box's frame.
+                Some(standing) => fit_upright(&near, &frame, &standing, table, Band::Body).or(Some(standing)),
                 None if stands_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::Body).or(grounded),
                 None if leans_from_upright(bbox, &g) => fit_upright(&near, &frame, bbox, table, Band::LeaningBody),
                 None => fit_lying_round(&near, bbox, &g, table, LyingYaw::Box),

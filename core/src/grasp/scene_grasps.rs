@@ -667,13 +667,11 @@ pub(crate) fn filter_and_score(
     // A box partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
     let open_wide = unsure && family == Some(ShapeFamily::Box);
     for candidate in candidates {
-        let mut grasp = fitted_to_table(candidate);
-        if let Some(world) = world.as_ref().filter(|_| open_wide) {
+        let wide = world.as_ref().filter(|_| open_wide).and_then(|world| {
             let wide = fitted_to_table(Grasp { opening_margin_m: Some(config.collision.gripper.stroke_m - candidate.width), ..candidate });
-            if world.check(&wide).is_ok() && world.check_seen_surface(&wide).is_ok() {
-                grasp = wide;
-            }
-        }
+            (world.check(&wide).is_ok() && world.check_seen_surface(&wide).is_ok()).then_some(wide)
+        });
+        let grasp = wide.unwrap_or_else(|| fitted_to_table(candidate));
         let verdict = config
             .filters
             .check(&grasp, &object.bbox, others.iter().copied(), &gravity)

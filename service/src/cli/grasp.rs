@@ -1016,16 +1016,23 @@ mod tests {
 
     type OrientedBoxPair = (OrientedBox3, OrientedBox3);
 
-    /// The target's box as GoalGrasp plans on it (base frame) and its true box,
-    /// RCV driven by the simulator's labels.
-    fn planned_target_box(request: &SceneRequest) -> (OrientedBoxPair, Detection3d) {
-        let generated = generate(request).expect("scene");
-        let scene = generated.scene.clone();
+    /// The scene of `request`, its planning context and what RCV perceived of
+    /// it, driven by the simulator's labels.
+    fn perceived_scene(request: &SceneRequest) -> (robot_io::sim::scene::Scene, SceneContext, crate::robot::perception::Perceived) {
+        let scene = generate(request).expect("scene").scene;
         let base_from_camera = scene.camera.base_from_camera;
         let context = scene_context(&base_from_camera, scene.table.height);
         let cell = SimCell::new(scene.clone(), request.seed);
         let mut perception = SimPerception::new(cell, rcv_config(None, Some(&base_from_camera)).expect("config"));
         let perceived = perception.perceive(None).expect("perceives");
+        (scene, context, perceived)
+    }
+
+    /// The target's box as GoalGrasp plans on it (base frame) and its true box,
+    /// RCV driven by the simulator's labels.
+    fn planned_target_box(request: &SceneRequest) -> (OrientedBoxPair, Detection3d) {
+        let (scene, context, perceived) = perceived_scene(request);
+        let base_from_camera = scene.camera.base_from_camera;
         let target = scene.object(TARGET_ID).expect("target");
         let objects = scene_objects(&perceived.frame, &perceived.detections, &context);
         let (index, _) = objects
@@ -1124,12 +1131,8 @@ mod tests {
             target_occlusion: Some(0.5),
             ..SceneRequest::new(12, 2)
         };
-        let generated = generate(&request).expect("scene");
-        let scene = generated.scene.clone();
+        let (scene, context, perceived) = perceived_scene(&request);
         let base_from_camera = scene.camera.base_from_camera;
-        let context = scene_context(&base_from_camera, scene.table.height);
-        let mut perception = SimPerception::new(SimCell::new(scene.clone(), request.seed), rcv_config(None, Some(&base_from_camera)).expect("config"));
-        let perceived = perception.perceive(None).expect("perceives");
         // The target's detection as one RCV could not refine: it keeps its frustum's points.
         let target_class = scene.object(TARGET_ID).expect("target").class.name();
         let found = perceived.detections.iter().find(|d| d.class == target_class).expect("the target is detected");
@@ -1155,11 +1158,8 @@ mod tests {
             target_occlusion: Some(0.5),
             ..SceneRequest::new(12, 2)
         };
-        let scene = generate(&request).expect("scene").scene;
+        let (scene, context, perceived) = perceived_scene(&request);
         let base_from_camera = scene.camera.base_from_camera;
-        let context = scene_context(&base_from_camera, scene.table.height);
-        let mut perception = SimPerception::new(SimCell::new(scene.clone(), request.seed), rcv_config(None, Some(&base_from_camera)).expect("config"));
-        let perceived = perception.perceive(None).expect("perceives");
         let target = scene.object(TARGET_ID).expect("target");
         let found = perceived.detections.iter().find(|d| d.class == target.class.name()).expect("the target is detected");
         let front = perceived.detections.iter().find(|d| d.class != target.class.name() && d.steps > 0).expect("the cylinder in front");
