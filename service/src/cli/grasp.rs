@@ -1028,6 +1028,15 @@ mod tests {
         (scene, context, perceived)
     }
 
+    /// A standing cylinder half hidden behind a larger one.
+    fn half_hidden_cylinder() -> SceneRequest {
+        SceneRequest {
+            classes: vec![ObjectClass::SmallCylinder, ObjectClass::LargeCylinder],
+            target_occlusion: Some(0.5),
+            ..SceneRequest::new(12, 2)
+        }
+    }
+
     /// The target's box as GoalGrasp plans on it (base frame) and its true box,
     /// RCV driven by the simulator's labels.
     fn planned_target_box(request: &SceneRequest) -> (OrientedBoxPair, Detection3d) {
@@ -1126,12 +1135,7 @@ mod tests {
     #[test]
     fn a_detection_rcv_could_not_refine_is_rebuilt_from_its_points_then_completed_as_round() {
         // A standing cylinder half hidden behind another.
-        let request = SceneRequest {
-            classes: vec![ObjectClass::SmallCylinder, ObjectClass::LargeCylinder],
-            target_occlusion: Some(0.5),
-            ..SceneRequest::new(12, 2)
-        };
-        let (scene, context, perceived) = perceived_scene(&request);
+        let (scene, context, perceived) = perceived_scene(&half_hidden_cylinder());
         let base_from_camera = scene.camera.base_from_camera;
         // The target's detection as one RCV could not refine: it keeps its frustum's points.
         let target_class = scene.object(TARGET_ID).expect("target").class.name();
@@ -1153,12 +1157,7 @@ mod tests {
     fn a_detection_rcv_could_not_refine_is_rebuilt_from_the_points_its_refined_neighbours_do_not_hold() {
         // A standing cylinder half hidden behind another, its detection one RCV could not refine
         // whose pixels are its camera-image box's: the cylinder in front fills much of them.
-        let request = SceneRequest {
-            classes: vec![ObjectClass::SmallCylinder, ObjectClass::LargeCylinder],
-            target_occlusion: Some(0.5),
-            ..SceneRequest::new(12, 2)
-        };
-        let (scene, context, perceived) = perceived_scene(&request);
+        let (scene, context, perceived) = perceived_scene(&half_hidden_cylinder());
         let base_from_camera = scene.camera.base_from_camera;
         let target = scene.object(TARGET_ID).expect("target");
         let found = perceived.detections.iter().find(|d| d.class == target.class.name()).expect("the target is detected");
