@@ -11,6 +11,16 @@
 //!
 //! The image's edge cuts an object short as an occluder does, and counts as one.
 //!
+//! RCV keeps an even subsample of a frustum's points, so an object's pixels
+//! can be a sparse grid with gaps between them, and a stray reading of the
+//! table beside a flat object among them. The pixels are closed over gaps up
+//! to [`CLOSING_RADIUS_PIXELS`] wide first (`closed_over_gaps`), and a step
+//! out that comes back into them within [`MAX_LOOK_OUT_PIXELS`] crossed a
+//! wider gap, not the outline, and does not count: counted, the gaps of a
+//! phone half hidden behind a bottle made its outline 4% occluded instead of
+//! 33%, and its seen top was taken for its footprint (seed 6125 of the
+//! occluded trials).
+//!
 //! The depth camera drops readings on the far side of depth edges, which is
 //! the occluded object's side, and RCV's segmented points can stop a few
 //! pixels short of the occluder (a half-hidden remote control's did), so the
@@ -35,15 +45,22 @@ pub const MAX_LOOK_OUT_PIXELS: u32 = 6;
 /// differs from the pixel inside by more than [`OCCLUDER_NEARER_M`] is nearer,
 /// or the step leaves the image; `None` when no step counts.
 pub fn occluded_outline_fraction(depth: &DepthImage, pixels: &[(u32, u32)]) -> Option<f64> {
+    let (mut outline, mut occluded) = (0usize, 0usize);
+    for_each_outline_step(depth, pixels, |_, hidden| {
+        outline += 1;
+        occluded += usize::from(hidden);
+    });
+    (outline > 0).then(|| occluded as f64 / outline as f64)
+}
+
+/// Calls `step` with the pixel and whether the step is occluded, for every
+/// outline step of `pixels` closed over their gaps ([`closed_over_gaps`]) that counts.
+fn for_each_outline_step(depth: &DepthImage, pixels: &[(u32, u32)], mut step: impl FnMut((u32, u32), bool)) {
     let (width, height) = (depth.width(), depth.height());
     let index = |u: u32, v: u32| v as usize * width as usize + u as usize;
-    let mut inside = vec![false; width as usize * height as usize];
-    for &(u, v) in pixels.iter().filter(|(u, v)| *u < width && *v < height) {
-        inside[index(u, v)] = true;
-    }
+    let (inside, pixels) = closed_over_gaps(pixels, width, height);
     let in_image = |(x, y): (i64, i64)| x >= 0 && y >= 0 && x < i64::from(width) && y < i64::from(height);
-    let (mut outline, mut occluded) = (0usize, 0usize);
-    for &(u, v) in pixels.iter().filter(|(u, v)| *u < width && *v < height) {
+    for &(u, v) in &pixels {
         let own = f64::from(depth.get(u, v));
         if own <= 0.0 || !own.is_finite() {
             continue;
@@ -52,30 +69,104 @@ pub fn occluded_outline_fraction(depth: &DepthImage, pixels: &[(u32, u32)]) -> O
             let first = (i64::from(u) + du, i64::from(v) + dv);
             // The image's edge cuts the object as an occluder does.
             if !in_image(first) {
-                outline += 1;
-                occluded += 1;
+                step((u, v), true);
                 continue;
             }
-            if inside[index(first.0 as u32, first.1 as u32)] {
-                continue;
+            // Out to the first step in depth, past the object's own surface left out of its pixels;
+            // a walk that comes back into the pixels crossed a gap in them, not the outline.
+            let mut seen_reading = false;
+            let mut nearer = None;
+            for k in 1..=i64::from(MAX_LOOK_OUT_PIXELS) {
+                let (x, y) = (i64::from(u) + du * k, i64::from(v) + dv * k);
+                if !in_image((x, y)) {
+                    break;
+                }
+                let (x, y) = (x as u32, y as u32);
+                if inside[index(x, y)] {
+                    seen_reading = false;
+                    break;
+                }
+                let d = f64::from(depth.get(x, y));
+                if d > 0.0 && d.is_finite() {
+                    seen_reading = true;
+                    if (d - own).abs() > OCCLUDER_NEARER_M {
+                        nearer = Some(d < own);
+                        break;
+                    }
+                }
             }
-            let mut readings = (1..=i64::from(MAX_LOOK_OUT_PIXELS))
-                .map(|k| (i64::from(u) + du * k, i64::from(v) + dv * k))
-                .take_while(|&p| in_image(p))
-                .map(|(x, y)| (x as u32, y as u32))
-                .take_while(|&(x, y)| !inside[index(x, y)])
-                .map(|(x, y)| f64::from(depth.get(x, y)))
-                .filter(|d| *d > 0.0 && d.is_finite())
-                .peekable();
-            if readings.peek().is_some() {
-                outline += 1;
-                // Past the object's own surface left out of its pixels, to the first step in depth.
-                let step = readings.find(|d| (d - own).abs() > OCCLUDER_NEARER_M);
-                occluded += usize::from(step.is_some_and(|d| d < own));
+            if seen_reading {
+                step((u, v), nearer == Some(true));
             }
         }
     }
-    (outline > 0).then(|| occluded as f64 / outline as f64)
+}
+
+/// [`occluded_outline_fraction`] closes an object's pixels over gaps up to
+/// this many pixels wide before it walks their outline.
+pub const CLOSING_RADIUS_PIXELS: u32 = 2;
+
+/// The mask of `pixels` (within the `width` x `height` image) closed over
+/// gaps: every pixel of theirs, and every other pixel that a
+/// (2r + 1)-square window of r = [`CLOSING_RADIUS_PIXELS`] holds only where
+/// each of its pixels lies within such a window of one of theirs (a
+/// morphological closing, by summed-area tables over their bounding box);
+/// and those pixels, row by row. RCV's subsample leaves the gaps; a stray
+/// reading of the table it kept beyond a flat object's far edge then looked
+/// back across a gap at the object's own top, nearer than itself, and an
+/// unhidden phone's outline counted 15% occluded (seed 8354 of the trials).
+fn closed_over_gaps(pixels: &[(u32, u32)], width: u32, height: u32) -> (Vec<bool>, Vec<(u32, u32)>) {
+    let mut inside = vec![false; width as usize * height as usize];
+    let kept: Vec<(u32, u32)> = pixels.iter().copied().filter(|(u, v)| *u < width && *v < height).collect();
+    let (Some(u_min), Some(u_max), Some(v_min), Some(v_max)) = (
+        kept.iter().map(|p| p.0).min(),
+        kept.iter().map(|p| p.0).max(),
+        kept.iter().map(|p| p.1).min(),
+        kept.iter().map(|p| p.1).max(),
+    ) else {
+        return (inside, kept);
+    };
+    let r = CLOSING_RADIUS_PIXELS as usize;
+    // A local grid around the pixels, 2r wider each side, clipped to the image.
+    let (x0, y0) = ((u_min as usize).saturating_sub(2 * r), (v_min as usize).saturating_sub(2 * r));
+    let (x1, y1) = ((u_max as usize + 2 * r).min(width as usize - 1), (v_max as usize + 2 * r).min(height as usize - 1));
+    let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+    let mut set = vec![0u32; w * h];
+    for &(u, v) in &kept {
+        set[(v as usize - y0) * w + (u as usize - x0)] = 1;
+    }
+    // The number of set cells in the window of radius r about (x, y), and whether the window lies in the grid.
+    let window = |table: &[u32], x: usize, y: usize| -> (u32, bool) {
+        let whole = x >= r && y >= r && x + r < w && y + r < h;
+        let (xa, ya, xb, yb) = (x.saturating_sub(r), y.saturating_sub(r), (x + r).min(w - 1), (y + r).min(h - 1));
+        let at = |x: usize, y: usize| table[y * (w + 1) + x];
+        (at(xb + 1, yb + 1) + at(xa, ya) - at(xa, yb + 1) - at(xb + 1, ya), whole)
+    };
+    let summed = |cells: &[u32]| {
+        let mut table = vec![0u32; (w + 1) * (h + 1)];
+        for y in 0..h {
+            for x in 0..w {
+                table[(y + 1) * (w + 1) + x + 1] = cells[y * w + x] + table[y * (w + 1) + x + 1] + table[(y + 1) * (w + 1) + x] - table[y * (w + 1) + x];
+            }
+        }
+        table
+    };
+    let of_set = summed(&set);
+    let dilated: Vec<u32> = (0..w * h).map(|i| u32::from(window(&of_set, i % w, i / w).0 > 0)).collect();
+    let of_dilated = summed(&dilated);
+    let full = ((2 * r + 1) * (2 * r + 1)) as u32;
+    let mut closed = Vec::with_capacity(kept.len());
+    for y in 0..h {
+        for x in 0..w {
+            let (count, whole) = window(&of_dilated, x, y);
+            if set[y * w + x] == 1 || (whole && count == full) {
+                let (u, v) = ((x + x0) as u32, (y + y0) as u32);
+                inside[v as usize * width as usize + u as usize] = true;
+                closed.push((u, v));
+            }
+        }
+    }
+    (inside, closed)
 }
 
 #[cfg(test)]
@@ -142,6 +233,30 @@ mod tests {
         // More than MAX_LOOK_OUT_PIXELS pixels of its own surface away, the occluder is not looked for.
         pixels.retain(|&(u, _)| u < 17 - MAX_LOOK_OUT_PIXELS);
         assert_eq!(occluded_outline_fraction(&depth, &pixels), Some(0.0));
+    }
+
+    #[test]
+    fn the_gaps_of_a_sparse_subsample_of_the_pixels_are_not_outline() {
+        let (mut depth, pixels) = scene();
+        cover_right_side(&mut depth);
+        let whole: Vec<(u32, u32)> = pixels.iter().copied().filter(|&(u, _)| u < 17).collect();
+        let sparse: Vec<(u32, u32)> = whole.iter().copied().filter(|&(u, v)| (u + v) % 2 == 0).collect();
+        // The sparse set's outline is its border pixels': a quarter to a third of it borders the occluder, as the whole set's does.
+        let (of_whole, of_sparse) = (occluded_outline_fraction(&depth, &whole).expect("an outline"), occluded_outline_fraction(&depth, &sparse).expect("an outline"));
+        assert!((of_sparse - of_whole).abs() < 0.05, "{of_sparse} against {of_whole}");
+        // In the open, no step of the sparse set is occluded.
+        let (open, _) = scene();
+        assert_eq!(occluded_outline_fraction(&open, &sparse), Some(0.0));
+    }
+
+    #[test]
+    fn a_stray_reading_of_the_table_beside_a_sparse_object_does_not_take_it_for_an_occluder() {
+        let (depth, pixels) = scene();
+        let mut sparse: Vec<(u32, u32)> = pixels.into_iter().filter(|&(u, v)| (u + v) % 2 == 0).collect();
+        // The table just over the object's top row, over a pixel of the object the subsample left out.
+        assert!(!sparse.contains(&(15, 10)));
+        sparse.push((15, 9));
+        assert_eq!(occluded_outline_fraction(&depth, &sparse), Some(0.0));
     }
 
     #[test]

@@ -70,10 +70,14 @@
 //!   long box's, and the box around it is then wider than the object. The
 //!   seen top covers the footprint only when nothing hides part of it, so the
 //!   caller refits a box only where its outline in the image borders nothing
-//!   nearer ([`crate::occlusion`]); where it does, the caller may turn the
-//!   box to the seen footprint's yaw, its sides those of the rectangle it
-//!   bounds ([`turned_to_seen_footprint`]), and take the box's longer level
-//!   side as cut short ([`lengthen_hidden_side`]).
+//!   nearer ([`crate::occlusion`]), or where the depth image shows every
+//!   level face of the seen top in view ([`super::hidden_faces`]); where it
+//!   does not, the caller may turn the box to the seen footprint's yaw, its
+//!   sides those of the rectangle it bounds ([`turned_to_seen_footprint`]),
+//!   then grow it past its one hidden face
+//!   ([`super::hidden_faces::completed_past_hidden_face`]) or, where no one
+//!   face is hidden, take its longer level side as cut short
+//!   ([`lengthen_hidden_side`]).
 //!
 //! - **Tool** lying on the table (pen, screwdriver): its yaw, length and
 //!   round section from its points (`fit_lying_round`).

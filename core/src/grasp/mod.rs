@@ -50,6 +50,7 @@ pub mod footprint_rectangle;
 pub mod frame_alignment;
 pub mod grasp_pose;
 pub mod gripper_collision;
+pub mod hidden_faces;
 pub mod scene_grasps;
 pub mod stability_score;
 pub mod unrefined_box;

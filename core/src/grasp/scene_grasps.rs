@@ -126,12 +126,15 @@ pub struct SceneObject {
     /// The share of the object's outline in the image that borders
     /// something nearer, where known ([`crate::occlusion::occluded_outline_fraction`]).
     pub hidden_outline: Option<f64>,
+    /// The outward normal of the box's one level face an occluder hides,
+    /// where the depth image shows one ([`super::hidden_faces`]).
+    pub hidden_side: Option<Vector3<f64>>,
 }
 
 impl SceneObject {
     /// An object without points.
     pub fn new(class: impl Into<String>, score: f64, bbox: OrientedBox3) -> SceneObject {
-        SceneObject { class: class.into(), score, bbox, points: Vec::new(), hidden_outline: None }
+        SceneObject { class: class.into(), score, bbox, points: Vec::new(), hidden_outline: None, hidden_side: None }
     }
 
     /// The same object with its segmented points.
@@ -143,6 +146,12 @@ impl SceneObject {
     /// The same object with the share of its outline that borders something nearer.
     pub fn with_hidden_outline(mut self, share: Option<f64>) -> SceneObject {
         self.hidden_outline = share;
+        self
+    }
+
+    /// The same object with the outward normal of its box's one face an occluder hides.
+    pub fn with_hidden_side(mut self, outward: Option<Vector3<f64>>) -> SceneObject {
+        self.hidden_side = outward;
         self
     }
 }

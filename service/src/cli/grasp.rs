@@ -12,6 +12,7 @@ use handover_core::grasp::{
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table, turned_to_seen_footprint};
+use handover_core::grasp::hidden_faces::{completed_past_hidden_face, hidden_face_shares, hidden_faces};
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::{MIN_POINTS as MIN_REBUILT_POINTS, unrefined_object_box};
 use handover_core::gripper_geometry::XARM_GRIPPER;
@@ -85,10 +86,16 @@ pub fn seeing(context: &SceneContext, frame: &RgbdFrame, camera_from_tool: Optio
 /// of its outline in the image borders something nearer ([`occluded_outline_fraction`]).
 pub const MAX_OCCLUDED_OUTLINE: f64 = 0.05;
 
-/// A box more occluded than that has its longer horizontal side taken as at
-/// least this long ([`lengthen_hidden_side`]): past the gripper's stroke, so
-/// it is not closed across.
+/// A box more occluded than that has the side across its hidden face
+/// ([`completed_past_hidden_face`]), or where no one face is hidden its longer
+/// horizontal side ([`lengthen_hidden_side`]), taken as at least this long:
+/// past the gripper's stroke, so it is not closed across.
 pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
+
+/// Where a box's hidden side is the only one the gripper can close across,
+/// the finger on the seen face comes down this far outside it **(decision)**:
+/// the refined face is within a few millimetres ([`completed_past_hidden_face`]).
+pub const SEEN_FACE_CLEARANCE_M: f64 = 0.003;
 
 /// RCV's detections as GoalGrasp's objects (camera frame), with their
 /// points cut afresh from the frame where RCV refined their box
@@ -102,9 +109,15 @@ pub const HIDDEN_SIDE_AT_LEAST_M: f64 = 0.1;
 /// round objects' boxes completed on the unseen side,
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
-/// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer
-/// (where more does, turned to their seen footprint's yaw,
-/// [`turned_to_seen_footprint`], and their longer level side taken as at least
+/// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer,
+/// or where the depth image shows no level face of the footprint hidden
+/// ([`hidden_face_shares`]: two phones and a medicine box with 4-12% of
+/// their pixels hidden kept RCV's box, too wide for the stroke or for their
+/// neighbours, seeds 3243, 3482 and 7321 of the trials)
+/// (where neither holds, turned to their seen footprint's yaw,
+/// [`turned_to_seen_footprint`], then grown from the seen face past the one
+/// level face the depth image shows hidden, [`completed_past_hidden_face`],
+/// or where no one face is, their longer level side taken as at least
 /// [`HIDDEN_SIDE_AT_LEAST_M`]),
 /// and every upright box but a curved object's grown down onto the table
 /// when it floats just above it ([`rest_on_table`]).
@@ -139,30 +152,39 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                 .flatten()
                 .and_then(|down| unrefined_object_box(&points, &Point3::origin(), &down, context.table.as_ref()));
             let detected = unrefined.unwrap_or(d.box_in_camera);
-            let completed = ShapeFamily::of_class(&d.class)
+            let (completed, hidden_side) = ShapeFamily::of_class(&d.class)
                 .map(|family| {
                     let symmetric = complete_symmetric_box(&detected, family, &Point3::origin(), &context.gravity);
                     // A box's footprint comes from its seen top, which an occluder cuts short.
                     let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let fitted = refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others);
-                    let refined = if family == ShapeFamily::Box && top_hidden() {
+                    let shares_of = |b: &OrientedBox3| hidden_face_shares(b, &frame.depth_m, &frame.intrinsics, &context.gravity);
+                    let none_hidden = |b: &OrientedBox3| shares_of(b).is_some_and(|shares| hidden_faces(&shares).is_empty());
+                    // Where the occluder leaves every face of the seen top in view, the top is the footprint.
+                    let (refined, hidden_side) = if family == ShapeFamily::Box && top_hidden() && !none_hidden(&fitted) {
                         // The seen top gives the yaw, not the sides.
                         let turned = turned_to_seen_footprint(&symmetric, &fitted, &context.gravity);
-                        lengthen_hidden_side(&turned, &context.gravity, HIDDEN_SIDE_AT_LEAST_M)
+                        // The side an occluder hides grows from the face opposite, which is seen.
+                        let shares = shares_of(&turned).unwrap_or_default();
+                        match completed_past_hidden_face(&turned, &shares, &others, HIDDEN_SIDE_AT_LEAST_M, XARM_GRIPPER.stroke_m, SEEN_FACE_CLEARANCE_M) {
+                            Some((grown, face)) => (grown, Some(face.outward(&turned))),
+                            None => (lengthen_hidden_side(&turned, &context.gravity, HIDDEN_SIDE_AT_LEAST_M), None),
+                        }
                     } else {
-                        fitted
+                        (fitted, None)
                     };
                     // Curved objects' level boxes are not grown to the table:
                     // their generator fits the points inside the box, and a box
                     // grown to the table moved their grasps (12 more failed
                     // trials in 500 with it).
-                    match &context.table {
+                    let grounded = match &context.table {
                         Some(table) if family != ShapeFamily::Curved => rest_on_table(&refined, &context.gravity, table),
                         _ => refined,
-                    }
+                    };
+                    (grounded, hidden_side)
                 })
-                .unwrap_or(detected);
-            SceneObject::new(d.class.clone(), d.score, completed).with_points(points).with_hidden_outline(hidden_outline)
+                .unwrap_or((detected, None));
+            SceneObject::new(d.class.clone(), d.score, completed).with_points(points).with_hidden_outline(hidden_outline).with_hidden_side(hidden_side)
         })
         .collect()
 }
@@ -416,6 +438,11 @@ pub struct TrialDiagnosis {
     pub first_grasp_in_object: Option<String>,
     /// The detected box (centre, size, axes) in the target's true natural frame.
     pub detected_box_in_object: String,
+    /// The target's true box in its natural frame (centre, size, axes).
+    pub true_box_in_object: String,
+    /// The outward normal of the detected box's one level face an occluder
+    /// hides, in the target's true natural frame, where one was found.
+    pub hidden_side_in_object: Option<String>,
     /// The grasp rule's verdicts on GoalGrasp's candidates for the target's
     /// true box: whether the family's grasps could hold it at all, wherever
     /// the detection put it.
@@ -538,6 +565,9 @@ fn diagnose(
     };
     let (centre, size, axes) = in_object(detected, &object_from_camera);
     let detected_box_in_object = format!("centre {centre} size {size} axes {axes}");
+    let (true_centre, true_size, true_axes) = in_object(&truth, &object_from_base);
+    let true_box_in_object = format!("centre {true_centre} size {true_size} axes {true_axes}");
+    let hidden_side_in_object = objects[index].hidden_side.map(|n| dir(&(object_from_camera.rotation * n)));
     let first_grasp_in_object = planned.and_then(|p| p.grasps.first()).map(|g| {
         let o = g.transformed(&object_from_camera);
         let pose = base_from_camera * g.tool_pose(&XARM_GRIPPER);
@@ -618,6 +648,8 @@ fn diagnose(
         planned_verdicts,
         first_grasp_in_object,
         detected_box_in_object,
+        true_box_in_object,
+        hidden_side_in_object,
     })
 }
 
@@ -1037,9 +1069,9 @@ mod tests {
         }
     }
 
-    /// The target's box as GoalGrasp plans on it (base frame) and its true box,
+    /// The target's box as GoalGrasp plans on it (base frame), its true box and its object,
     /// RCV driven by the simulator's labels.
-    fn planned_target_box(request: &SceneRequest) -> (OrientedBoxPair, Detection3d) {
+    fn planned_target_box(request: &SceneRequest) -> (OrientedBoxPair, SceneObject) {
         let (scene, context, perceived) = perceived_scene(request);
         let base_from_camera = scene.camera.base_from_camera;
         let target = scene.object(TARGET_ID).expect("target");
@@ -1053,7 +1085,7 @@ mod tests {
                 d(a.1).total_cmp(&d(b.1))
             })
             .expect("the target is detected");
-        ((objects[index].bbox.transformed(&base_from_camera), target.box_in_base()), perceived.detections[index].clone())
+        ((objects[index].bbox.transformed(&base_from_camera), target.box_in_base()), objects[index].clone())
     }
 
     /// The box's horizontal edges, longest first.
@@ -1189,22 +1221,35 @@ mod tests {
             let within = |estimate: f64, true_edge: f64| (estimate / true_edge - 1.0).abs() < 0.04;
             assert!(within(planned.1, truth.1) && within(planned.0, truth.0), "seed {seed}: {planned:?} against {truth:?}");
         }
-        // 40% hidden behind a bottle, the seen top is no footprint: the box
-        // stays RCV's (grown onto the table), its longer level side taken
-        // as cut short (the phone is 15 cm long).
+        // 40% hidden behind a bottle, the seen top is no footprint: the box is
+        // RCV's turned to the seen top's yaw and grown from the end that is
+        // seen past the end the bottle hides, its length taken past the
+        // stroke (the phone is 15 cm long).
         let request = SceneRequest {
             classes: vec![ObjectClass::Phone, ObjectClass::WaterBottle],
             target_occlusion: Some(0.4),
             ..SceneRequest::new(30, 2)
         };
-        let ((planned, truth), detection) = planned_target_box(&request);
+        let ((planned, truth), object) = planned_target_box(&request);
         assert!(footprint(&truth).0 > 0.14, "the target is the phone: {truth:?}");
-        let generated = generate(&request).expect("scene");
-        let base_from_camera = generated.scene.camera.base_from_camera;
-        let context = scene_context(&base_from_camera, generated.scene.table.height);
-        let lengthened = lengthen_hidden_side(&detection.box_in_camera, &context.gravity, HIDDEN_SIDE_AT_LEAST_M);
-        let kept = rest_on_table(&lengthened, &context.gravity, context.table.as_ref().expect("table"));
-        assert!((base_from_camera * kept.center - planned.center).norm() < 1e-9 && (kept.size - planned.size).norm() < 1e-9, "{kept:?} {planned:?}");
-        assert!((footprint(&planned).0 - HIDDEN_SIDE_AT_LEAST_M).abs() < 1e-9, "seen shorter than 10 cm: {planned:?}");
+        assert!(object.hidden_side.is_some(), "the depth image shows the end the bottle hides");
+        assert!(footprint(&planned).0 >= HIDDEN_SIDE_AT_LEAST_M - 1e-9, "not closed across its length: {planned:?}");
+        // Closed across its width: RCV's box turned a few degrees off the phone's yaw is wider, but within the stroke.
+        let width = footprint(&planned).1;
+        assert!(width > footprint(&truth).1 - 2e-3 && width < XARM_GRIPPER.stroke_m, "{planned:?} against {truth:?}");
+        // The two ends along the phone's length: the seen one is where the phone's is.
+        let along = |b: &OrientedBox3| {
+            let m = b.rotation.matrix();
+            let long = (0..3).filter(|i| m.column(*i).z.abs() < 0.5).max_by(|x, y| b.size[*x].total_cmp(&b.size[*y])).expect("level axes");
+            m.column(long).into_owned()
+        };
+        let direction = along(&truth);
+        let ends = |b: &OrientedBox3| {
+            let (middle, half) = (b.center.coords.dot(&direction), (b.size.component_mul(&(b.rotation.inverse() * direction))).abs().sum() / 2.0);
+            (middle - half, middle + half)
+        };
+        let (planned_ends, true_ends) = (ends(&planned), ends(&truth));
+        let end_error = (planned_ends.0 - true_ends.0).abs().min((planned_ends.1 - true_ends.1).abs());
+        assert!(end_error < 5e-3, "the seen end {end_error} m off: {planned_ends:?} against {true_ends:?}");
     }
 }

@@ -1,0 +1,284 @@
+//! Which level faces of a partly hidden box an occluder hides, and the box
+//! completed past them **(decision, beyond the thesis)**.
+//!
+//! A box-shaped object's footprint comes from its seen top, and where
+//! something nearer hides part of the object the box that bounds the seen
+//! points stops at the occluder: on the hidden side its face is where the
+//! occluder's silhouette begins, and on the other sides where the object's
+//! own does. The depth image tells them apart. Just outside a face that is
+//! the object's own, at the height of its top edge, the camera sees past the
+//! object (the table, something farther) or its own side wall below the
+//! edge; just outside a face the occluder cut, it sees the occluder, nearer
+//! than the edge ([`hidden_face_shares`]).
+//!
+//! Which side an occluder cut had been guessed from the seen sides' lengths
+//! alone: a phone 143 mm long, seen 72 mm along its length and 75 mm
+//! across, was lengthened across and grasped along its length (seed 6020 of
+//! the occluded trials). Knowing the side, the box grows from the face that
+//! is seen, which keeps that face where it is ([`completed_past_hidden_face`]).
+
+use nalgebra::{Point3, Vector3};
+
+use crate::frame::{CameraIntrinsics, DepthImage};
+use crate::geometry::box_iou::intersection_volume;
+use crate::occlusion::OCCLUDER_NEARER_M;
+use crate::oriented_box::OrientedBox3;
+
+/// Points sampled along each level face's top edge.
+pub const EDGE_SAMPLES: usize = 9;
+/// How far out from a face the camera's view is read, metres: the depth
+/// image at these points just outside the top edge, the first reading that
+/// differs from the edge's depth by more than [`OCCLUDER_NEARER_M`] decides.
+pub const LOOK_OUT_M: [f64; 4] = [0.003, 0.006, 0.009, 0.012];
+/// A face is hidden where at least this share of its edge's samples sees
+/// something nearer just outside it (or leaves the image): where the
+/// occluder covers only part of the edge, the rest is seen and bounds the
+/// box where the object ends.
+pub const MIN_HIDDEN_SHARE: f64 = 0.75;
+
+/// A level face of a box: the box axis it is across and which way it faces.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxFace {
+    /// The box axis (0, 1 or 2) the face is across.
+    pub axis: usize,
+    /// +1 for the face at +size / 2 along the axis, -1 for the other.
+    pub sign: f64,
+}
+
+impl BoxFace {
+    /// The face's outward normal in the frame `bbox` is expressed in.
+    pub fn outward(&self, bbox: &OrientedBox3) -> Vector3<f64> {
+        bbox.rotation.matrix().column(self.axis) * self.sign
+    }
+}
+
+/// Each level face of `bbox` (camera frame) with the share of the samples
+/// along its top edge where the camera sees something nearer than the edge
+/// just outside the face ([`LOOK_OUT_M`]), or where that lies outside the
+/// image. None where the box does not stand on a face (one axis within 45
+/// degrees of `gravity`).
+pub fn hidden_face_shares(
+    bbox: &OrientedBox3,
+    depth: &DepthImage,
+    intrinsics: &CameraIntrinsics,
+    gravity: &Vector3<f64>,
+) -> Option<Vec<(BoxFace, f64)>> {
+    let g = gravity.try_normalize(1e-12)?;
+    let axes = bbox.rotation.matrix();
+    let vertical = (0..3).find(|i| axes.column(*i).dot(&g).abs() >= std::f64::consts::FRAC_1_SQRT_2)?;
+    let level: Vec<usize> = (0..3).filter(|i| *i != vertical).collect();
+    let up = -axes.column(vertical) * axes.column(vertical).dot(&g).signum();
+    let top = bbox.center + up * bbox.size[vertical] / 2.0;
+    let faces = level.iter().flat_map(|&axis| [1.0, -1.0].map(|sign| BoxFace { axis, sign }));
+    Some(
+        faces
+            .map(|face| {
+                let along = level.iter().copied().find(|i| *i != face.axis).unwrap_or(face.axis);
+                let outward = face.outward(bbox);
+                let edge_middle = top + outward * bbox.size[face.axis] / 2.0;
+                let hidden = (0..EDGE_SAMPLES)
+                    .filter(|k| {
+                        // Samples over the edge's middle 80%, clear of the corners.
+                        let t = -0.8 + 1.6 * *k as f64 / (EDGE_SAMPLES - 1) as f64;
+                        let on_edge = edge_middle + axes.column(along) * t * bbox.size[along] / 2.0;
+                        sees_nearer_outside(&on_edge, &outward, depth, intrinsics)
+                    })
+                    .count();
+                (face, hidden as f64 / EDGE_SAMPLES as f64)
+            })
+            .collect(),
+    )
+}
+
+/// Whether, looking just outside `on_edge` along `outward`, the first
+/// reading that differs from the edge's depth by more than
+/// [`OCCLUDER_NEARER_M`] is nearer, or the look leaves the image.
+fn sees_nearer_outside(on_edge: &Point3<f64>, outward: &Vector3<f64>, depth: &DepthImage, intrinsics: &CameraIntrinsics) -> bool {
+    for distance in LOOK_OUT_M {
+        let outside = on_edge + outward * distance;
+        let Some(pixel) = intrinsics.project(&outside) else { return true };
+        let (u, v) = (pixel.x.floor(), pixel.y.floor());
+        if u < 0.0 || v < 0.0 || u >= f64::from(depth.width()) || v >= f64::from(depth.height()) {
+            return true;
+        }
+        let reading = f64::from(depth.get(u as u32, v as u32));
+        if reading > 0.0 && reading.is_finite() && (reading - on_edge.z).abs() > OCCLUDER_NEARER_M {
+            return reading < on_edge.z;
+        }
+    }
+    false
+}
+
+/// The faces of `shares` at least [`MIN_HIDDEN_SHARE`] hidden.
+pub fn hidden_faces(shares: &[(BoxFace, f64)]) -> Vec<BoxFace> {
+    shares.iter().filter(|(_, share)| *share >= MIN_HIDDEN_SHARE).map(|(face, _)| *face).collect()
+}
+
+/// `bbox` grown out past its one hidden face ([`hidden_face_shares`]: the
+/// one level face at least [`MIN_HIDDEN_SHARE`] hidden), the face opposite
+/// kept where it is **(decision)**. Where the gripper can close across the
+/// other level side (at most `stroke_m`; both its faces are seen), the side
+/// across the hidden face is taken as at least `at_least_m` long, past the
+/// stroke, so that it is not closed across. Where the other side is wider,
+/// the hidden side is the only one to close across, and it is taken as at
+/// least the stroke less `clearance_m` on each side: the fingers then open
+/// as wide as they can, the near one `clearance_m` outside the seen face.
+/// The object cannot reach into its neighbours, so the box grows at most
+/// to the nearest of the `others`' boxes past the hidden face (in steps of
+/// [`GROWTH_STEP_M`]): a small box grown 42 mm into the box of the
+/// neighbour that hid it had every grasp across it too close to that
+/// neighbour (seed 6062 of the occluded trials).
+/// Returns the box and its hidden face; none where not exactly one level
+/// face is hidden: the caller then guesses.
+pub fn completed_past_hidden_face(
+    bbox: &OrientedBox3,
+    shares: &[(BoxFace, f64)],
+    others: &[OrientedBox3],
+    at_least_m: f64,
+    stroke_m: f64,
+    clearance_m: f64,
+) -> Option<(OrientedBox3, BoxFace)> {
+    let hidden = hidden_faces(shares);
+    let [face] = hidden.as_slice() else { return None };
+    let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
+    let length = if bbox.size[other] <= stroke_m { at_least_m } else { stroke_m - 2.0 * clearance_m };
+    let outward = face.outward(bbox);
+    let seen_face = bbox.center + outward * bbox.size[face.axis] / 2.0;
+    // The slab between the box's face and `growth` past it.
+    let slab = |growth: f64| {
+        let mut size = bbox.size;
+        size[face.axis] = growth;
+        OrientedBox3 { center: seen_face + outward * growth / 2.0, size, ..*bbox }
+    };
+    let mut growth = length - bbox.size[face.axis];
+    while growth > 0.0 && others.iter().any(|o| intersection_volume(&slab(growth), o) > 0.0) {
+        growth -= GROWTH_STEP_M;
+    }
+    if growth <= 0.0 {
+        return Some((*bbox, *face));
+    }
+    let mut size = bbox.size;
+    size[face.axis] += growth;
+    Some((OrientedBox3 { center: bbox.center + outward * growth / 2.0, size, ..*bbox }, *face))
+}
+
+/// [`completed_past_hidden_face`] cuts a box's growth back in these steps
+/// until it is clear of the neighbours' boxes, metres.
+pub const GROWTH_STEP_M: f64 = 0.002;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Rotation3;
+
+    /// The camera looks straight down (gravity along +z, the optical axis) at a table 0.8 m away.
+    const TABLE_DEPTH_M: f64 = 0.8;
+
+    fn camera() -> CameraIntrinsics {
+        CameraIntrinsics::azure_kinect_like(640, 480)
+    }
+
+    fn level_box(center: Point3<f64>, size: Vector3<f64>) -> OrientedBox3 {
+        OrientedBox3 { center, size, rotation: Rotation3::identity() }
+    }
+
+    /// The depth image of the table and `solids` (boxes along the camera's axes, seen from above:
+    /// each pixel reads the nearest top face over it).
+    fn depth_of(solids: &[OrientedBox3]) -> DepthImage {
+        let intrinsics = camera();
+        let mut depth = DepthImage::from_vec(640, 480, vec![TABLE_DEPTH_M as f32; 640 * 480]).expect("size");
+        for v in 0..480 {
+            for u in 0..640 {
+                for solid in solids {
+                    let top = solid.center.z - solid.size.z / 2.0;
+                    let p = intrinsics.unproject(u, v, top);
+                    let inside = (p.x - solid.center.x).abs() <= solid.size.x / 2.0 && (p.y - solid.center.y).abs() <= solid.size.y / 2.0;
+                    if inside && top < f64::from(depth.get(u, v)) {
+                        depth.set(u, v, top as f32);
+                    }
+                }
+            }
+        }
+        depth
+    }
+
+    /// A phone 140 x 70 x 10 mm on the table under the camera.
+    fn phone() -> OrientedBox3 {
+        level_box(Point3::new(0.0, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.14, 0.07, 0.01))
+    }
+
+    /// A plate 20 cm nearer the camera over everything past x = `from_x`.
+    fn plate_over(from_x: f64) -> OrientedBox3 {
+        level_box(Point3::new(from_x + 0.15, 0.0, 0.6), Vector3::new(0.3, 0.4, 0.01))
+    }
+
+    fn share_of(shares: &[(BoxFace, f64)], axis: usize, sign: f64) -> f64 {
+        shares.iter().find(|(f, _)| f.axis == axis && f.sign == sign).map(|(_, s)| *s).expect("a level face")
+    }
+
+    #[test]
+    fn a_box_in_the_open_has_no_hidden_face() {
+        let shares = hidden_face_shares(&phone(), &depth_of(&[phone()]), &camera(), &Vector3::z()).expect("stands on a face");
+        assert_eq!(shares.len(), 4, "the four level faces: {shares:?}");
+        assert!(shares.iter().all(|(_, share)| *share == 0.0), "{shares:?}");
+        assert_eq!(completed_past_hidden_face(&phone(), &shares, &[], 0.1, 0.085, 0.003), None);
+        // Without gravity no face is level.
+        assert!(hidden_face_shares(&phone(), &depth_of(&[phone()]), &camera(), &Vector3::zeros()).is_none());
+    }
+
+    #[test]
+    fn the_face_a_nearer_object_cuts_is_hidden_and_the_box_grows_past_it_from_the_seen_face() {
+        // The plate hides the phone past x = 0: the seen part is 70 x 70 mm, the same both ways.
+        let depth = depth_of(&[phone(), plate_over(0.0)]);
+        let seen = level_box(Point3::new(-0.035, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.07, 0.07, 0.01));
+        let shares = hidden_face_shares(&seen, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        assert_eq!(share_of(&shares, 0, 1.0), 1.0, "{shares:?}");
+        assert_eq!(share_of(&shares, 0, -1.0), 0.0, "{shares:?}");
+        // The plate's edge reaches the long faces' ends only, outside the samples.
+        assert_eq!(share_of(&shares, 1, 1.0), 0.0, "{shares:?}");
+        assert_eq!(share_of(&shares, 1, -1.0), 0.0, "{shares:?}");
+        // 70 mm across closes in the 85 mm stroke: the hidden side is taken past it, from the seen end at x = -70 mm.
+        let completed = completed_past_hidden_face(&seen, &shares, &[], 0.1, 0.085, 0.003).expect("one hidden face").0;
+        assert!((completed.size - Vector3::new(0.1, 0.07, 0.01)).norm() < 1e-12, "{completed:?}");
+        assert!((completed.center.x - completed.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {completed:?}");
+        assert_eq!((completed.center.y, completed.center.z), (seen.center.y, seen.center.z));
+        // A neighbour standing 20 mm past the hidden face stops the growth there.
+        let neighbour = level_box(Point3::new(0.05, 0.0, TABLE_DEPTH_M - 0.05), Vector3::new(0.06, 0.1, 0.1));
+        let stopped = completed_past_hidden_face(&seen, &shares, &[neighbour], 0.1, 0.085, 0.003).expect("one hidden face").0;
+        let far_end = stopped.center.x + stopped.size.x / 2.0;
+        assert!(far_end <= 0.02 + 1e-9 && far_end > 0.02 - GROWTH_STEP_M, "{stopped:?}");
+        assert!((stopped.center.x - stopped.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {stopped:?}");
+        // A box already that long is kept.
+        let long = level_box(seen.center, Vector3::new(0.12, 0.07, 0.01));
+        assert_eq!(completed_past_hidden_face(&long, &shares, &[], 0.1, 0.085, 0.003), Some((long, BoxFace { axis: 0, sign: 1.0 })));
+    }
+
+    #[test]
+    fn a_hidden_side_that_is_the_only_one_to_close_across_is_taken_as_wide_as_the_stroke_closes_on() {
+        // A tray 120 mm wide, hidden past x = 0; its seen part is 50 mm along x.
+        let tray = level_box(Point3::new(0.0, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.1, 0.12, 0.01));
+        let depth = depth_of(&[tray, plate_over(0.0)]);
+        let seen = level_box(Point3::new(-0.025, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.05, 0.12, 0.01));
+        let shares = hidden_face_shares(&seen, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        let completed = completed_past_hidden_face(&seen, &shares, &[], 0.1, 0.085, 0.003).expect("one hidden face").0;
+        // 85 mm less 3 mm each side, grown from the seen end at x = -50 mm.
+        assert!((completed.size.x - 0.079).abs() < 1e-12, "{completed:?}");
+        assert!((completed.center.x - completed.size.x / 2.0 + 0.05).abs() < 1e-12, "the seen end stays: {completed:?}");
+    }
+
+    #[test]
+    fn a_box_cut_across_a_corner_or_by_the_images_edge_is_judged_as_such() {
+        // A plate over the corner x > 0, y > 0 hides two faces over half their edges: neither is the cut one.
+        let corner = level_box(Point3::new(0.15, 0.2, 0.6), Vector3::new(0.3, 0.4, 0.01));
+        let depth = depth_of(&[phone(), corner]);
+        let shares = hidden_face_shares(&phone(), &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        assert!(shares.iter().all(|(_, share)| *share < MIN_HIDDEN_SHARE), "{shares:?}");
+        assert_eq!(completed_past_hidden_face(&phone(), &shares, &[], 0.1, 0.085, 0.003), None);
+        // Past the image's edge nothing is seen: a phone at the image's right edge has that face hidden.
+        let right_edge_x = (640.0 - camera().cx) / camera().fx * (TABLE_DEPTH_M - 0.01);
+        let at_edge = level_box(Point3::new(right_edge_x - 0.07, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.14, 0.07, 0.01));
+        let shares = hidden_face_shares(&at_edge, &depth_of(&[at_edge]), &camera(), &Vector3::z()).expect("stands on a face");
+        assert_eq!(share_of(&shares, 0, 1.0), 1.0, "{shares:?}");
+        assert_eq!(share_of(&shares, 0, -1.0), 0.0, "{shares:?}");
+    }
+}
