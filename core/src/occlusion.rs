@@ -46,16 +46,16 @@ pub const MAX_LOOK_OUT_PIXELS: u32 = 6;
 /// or the step leaves the image; `None` when no step counts.
 pub fn occluded_outline_fraction(depth: &DepthImage, pixels: &[(u32, u32)]) -> Option<f64> {
     let (mut outline, mut occluded) = (0usize, 0usize);
-    for_each_outline_step(depth, pixels, |_, hidden| {
+    for_each_outline_step(depth, pixels, |hidden| {
         outline += 1;
         occluded += usize::from(hidden);
     });
     (outline > 0).then(|| occluded as f64 / outline as f64)
 }
 
-/// Calls `step` with the pixel and whether the step is occluded, for every
-/// outline step of `pixels` closed over their gaps ([`closed_over_gaps`]) that counts.
-fn for_each_outline_step(depth: &DepthImage, pixels: &[(u32, u32)], mut step: impl FnMut((u32, u32), bool)) {
+/// Calls `step` with whether the step is occluded, for every outline step
+/// that counts of `pixels` closed over their gaps ([`closed_over_gaps`]).
+fn for_each_outline_step(depth: &DepthImage, pixels: &[(u32, u32)], mut step: impl FnMut(bool)) {
     let (width, height) = (depth.width(), depth.height());
     let index = |u: u32, v: u32| v as usize * width as usize + u as usize;
     let (inside, pixels) = closed_over_gaps(pixels, width, height);
@@ -69,7 +69,7 @@ fn for_each_outline_step(depth: &DepthImage, pixels: &[(u32, u32)], mut step: im
             let first = (i64::from(u) + du, i64::from(v) + dv);
             // The image's edge cuts the object as an occluder does.
             if !in_image(first) {
-                step((u, v), true);
+                step(true);
                 continue;
             }
             // Out to the first step in depth, past the object's own surface left out of its pixels;
@@ -96,7 +96,7 @@ fn for_each_outline_step(depth: &DepthImage, pixels: &[(u32, u32)], mut step: im
                 }
             }
             if seen_reading {
-                step((u, v), nearer == Some(true));
+                step(nearer == Some(true));
             }
         }
     }
@@ -107,11 +107,10 @@ fn for_each_outline_step(depth: &DepthImage, pixels: &[(u32, u32)], mut step: im
 pub const CLOSING_RADIUS_PIXELS: u32 = 2;
 
 /// The mask of `pixels` (within the `width` x `height` image) closed over
-/// gaps: every pixel of theirs, and every other pixel that a
-/// (2r + 1)-square window of r = [`CLOSING_RADIUS_PIXELS`] holds only where
-/// each of its pixels lies within such a window of one of theirs (a
-/// morphological closing, by summed-area tables over their bounding box);
-/// and those pixels, row by row. RCV's subsample leaves the gaps; a stray
+/// gaps, and its pixels row by row: every pixel of theirs, and every other
+/// pixel whose (2r + 1)-square window (r = [`CLOSING_RADIUS_PIXELS`]) lies
+/// wholly within their dilation by that window (a morphological closing, by
+/// summed-area tables over their bounding box). RCV's subsample leaves the gaps; a stray
 /// reading of the table it kept beyond a flat object's far edge then looked
 /// back across a gap at the object's own top, nearer than itself, and an
 /// unhidden phone's outline counted 15% occluded (seed 8354 of the trials).

@@ -55,8 +55,8 @@ impl BoxFace {
 /// Each level face of `bbox` (camera frame) with the share of the samples
 /// along its top edge where the camera sees something nearer than the edge
 /// just outside the face ([`LOOK_OUT_M`]), or where that lies outside the
-/// image. None where the box does not stand on a face (one axis within 45
-/// degrees of `gravity`).
+/// image. None where no axis of the box is within 45 degrees of `gravity`
+/// (it does not stand on a face), or `gravity` is zero.
 pub fn hidden_face_shares(
     bbox: &OrientedBox3,
     depth: &DepthImage,
@@ -124,10 +124,8 @@ pub fn hidden_faces(shares: &[(BoxFace, f64)]) -> Vec<BoxFace> {
 /// least the stroke less `clearance_m` on each side: the fingers then open
 /// as wide as they can, the near one `clearance_m` outside the seen face.
 /// The object cannot reach into its neighbours, so the box grows at most
-/// to the nearest of the `others`' boxes past the hidden face (in steps of
-/// [`GROWTH_STEP_M`]): a small box grown 42 mm into the box of the
-/// neighbour that hid it had every grasp across it too close to that
-/// neighbour (seed 6062 of the occluded trials).
+/// to the nearest of the `others`' boxes past the hidden face (cut back in
+/// steps of [`GROWTH_STEP_M`]).
 /// Returns the box and its hidden face; none where not exactly one level
 /// face is hidden: the caller then guesses.
 pub fn completed_past_hidden_face(

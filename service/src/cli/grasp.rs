@@ -1210,7 +1210,7 @@ mod tests {
     }
 
     #[test]
-    fn a_phone_in_the_open_is_planned_on_its_footprint_and_an_occluded_one_on_rcvs_box() {
+    fn a_phone_in_the_open_is_planned_on_its_footprint_and_a_half_hidden_one_from_its_seen_end() {
         for seed in [11, 12, 13] {
             let request = SceneRequest { classes: vec![ObjectClass::Phone], ..SceneRequest::new(seed, 1) };
             let ((planned, truth), _) = planned_target_box(&request);
@@ -1238,12 +1238,9 @@ mod tests {
         let width = footprint(&planned).1;
         assert!(width > footprint(&truth).1 - 2e-3 && width < XARM_GRIPPER.stroke_m, "{planned:?} against {truth:?}");
         // The two ends along the phone's length: the seen one is where the phone's is.
-        let along = |b: &OrientedBox3| {
-            let m = b.rotation.matrix();
-            let long = (0..3).filter(|i| m.column(*i).z.abs() < 0.5).max_by(|x, y| b.size[*x].total_cmp(&b.size[*y])).expect("level axes");
-            m.column(long).into_owned()
-        };
-        let direction = along(&truth);
+        let axes = truth.rotation.matrix();
+        let long = (0..3).filter(|i| axes.column(*i).z.abs() < 0.5).max_by(|x, y| truth.size[*x].total_cmp(&truth.size[*y])).expect("level axes");
+        let direction = axes.column(long).into_owned();
         let ends = |b: &OrientedBox3| {
             let (middle, half) = (b.center.coords.dot(&direction), (b.size.component_mul(&(b.rotation.inverse() * direction))).abs().sum() / 2.0);
             (middle - half, middle + half)
