@@ -278,7 +278,7 @@ fn upright_frame(bbox: &OrientedBox3, g: &Vector3<f64>) -> Rotation3<f64> {
 }
 
 /// The box's axes within 45 degrees of level (`g` a unit vector along gravity).
-fn level_axes(bbox: &OrientedBox3, g: &Vector3<f64>) -> Vec<usize> {
+pub(crate) fn level_axes(bbox: &OrientedBox3, g: &Vector3<f64>) -> Vec<usize> {
     let m = bbox.rotation.matrix();
     (0..3).filter(|i| m.column(*i).dot(g).abs() < std::f64::consts::FRAC_1_SQRT_2).collect()
 }

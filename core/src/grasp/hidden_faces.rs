@@ -24,6 +24,8 @@ use crate::geometry::box_iou::intersection_volume;
 use crate::occlusion::OCCLUDER_NEARER_M;
 use crate::oriented_box::OrientedBox3;
 
+use super::box_refinement::level_axes;
+
 /// Points sampled along each level face's top edge.
 pub const EDGE_SAMPLES: usize = 9;
 /// How far out from a face the camera's view is read, metres: the depth
@@ -65,8 +67,9 @@ pub fn hidden_face_shares(
 ) -> Option<Vec<(BoxFace, f64)>> {
     let g = gravity.try_normalize(1e-12)?;
     let axes = bbox.rotation.matrix();
-    let vertical = (0..3).find(|i| axes.column(*i).dot(&g).abs() >= std::f64::consts::FRAC_1_SQRT_2)?;
-    let level: Vec<usize> = (0..3).filter(|i| *i != vertical).collect();
+    let level = level_axes(bbox, &g);
+    let [a, b] = <[usize; 2]>::try_from(level.as_slice()).ok()?;
+    let vertical = 3 - a - b;
     let up = -axes.column(vertical) * axes.column(vertical).dot(&g).signum();
     let top = bbox.center + up * bbox.size[vertical] / 2.0;
     let faces = level.iter().flat_map(|&axis| [1.0, -1.0].map(|sign| BoxFace { axis, sign }));
