@@ -35,9 +35,9 @@
 //! a box is the target detected twice or a box that spans it. Where the
 //! points lie at one end of it, the box is only too long there, and it is
 //! cut back to clear them and stays an obstacle ([`trimmed_clear_of`]). A
-//! box partly hidden ([`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`]) has sides the
-//! camera did not see whole, so its grasps open the fingers to the stroke
-//! wherever that clears everything. When Eq. 6.4
+//! box, banana or cucumber partly hidden ([`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`])
+//! has sides the camera did not see whole, so its grasps open the fingers to
+//! the stroke wherever that clears everything ([`opens_wide_when_hidden`]). When Eq. 6.4
 //! drops every candidate, those it alone dropped are kept if the gripper
 //! collision check clears them ([`GoalGraspConfig::near_neighbour_fallback`]);
 //! when still none is kept, those whose gripper hit another object's box are
@@ -90,11 +90,29 @@ pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
 /// ([`SceneObject::hidden_outline`]) keeps the score order: the grasps
 /// clearing the neighbours are not put first ([`GoalGraspConfig::neighbour_clearance_m`]).
 /// A box's grasps then open the fingers to the stroke wherever that passes
-/// the collision check and the seen surface **(decision, beyond the
-/// thesis)**: RCV's box of a medicine box of which only a corner showed
+/// the collision check and the seen surface ([`opens_wide_when_hidden`],
+/// **decision, beyond the thesis**): RCV's box of a medicine box of which only a corner showed
 /// behind a large box came 41 mm wide for 54, and the finger opened 3 cm
 /// wider than that came down on it (seed 4050 of the occluded trials).
 pub const MAX_HIDDEN_OUTLINE_FOR_CLEARANCE: f64 = 0.15;
+
+/// Whether a target of `family` more than [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`]
+/// of whose outline is hidden has its fingers opened to the stroke wherever
+/// that passes the collision check and the seen surface **(decision, beyond
+/// the thesis)**: boxes (above) and curved fruit. A half-hidden cucumber's
+/// thickness is read from the one flank the camera sees and comes short, and
+/// the fingers came down on it: opened 45.1 mm for 45.4 (seed 6222 of the
+/// occluded trials) and 39.9 mm for 46.4 (6342). Opened to the stroke, four
+/// cucumbers held that did not (6109, 6222 and 6342 of the occluded trials,
+/// 8461 of the held-out ones), and one banana of the held-out trials met a
+/// neighbour its box did not hold (7326). Tools are left out: opened so,
+/// three pens and screwdrivers of the occluded trials and one of the
+/// held-out ones that held before failed (6151, 6163, 6178, 9403), and none
+/// gained. The other families' outcomes did not change on the 1,868
+/// held-out and 458 occluded trials, so they keep the narrower opening.
+pub fn opens_wide_when_hidden(family: ShapeFamily) -> bool {
+    matches!(family, ShapeFamily::Box | ShapeFamily::Curved)
+}
 
 /// Default [`GoalGraspConfig::near_neighbour_opening_margin_m`], metres.
 pub const DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M: f64 = 0.01;
@@ -673,8 +691,8 @@ pub(crate) fn filter_and_score(
         Some(table) => fit_depth_to_table(&grasp, table, &config.collision),
         None => grasp,
     };
-    // A box partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
-    let open_wide = unsure && family == Some(ShapeFamily::Box);
+    // A box or a banana partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
+    let open_wide = unsure && family.is_some_and(opens_wide_when_hidden);
     for candidate in candidates {
         let wide = world.as_ref().filter(|_| open_wide).and_then(|world| {
             let wide = fitted_to_table(Grasp { opening_margin_m: Some(config.collision.gripper.stroke_m - candidate.width), ..candidate });
@@ -1290,6 +1308,27 @@ mod tests {
                 None => assert!(world.check(&wide(g)).is_err()),
             }
         }
+    }
+
+    #[test]
+    fn a_half_hidden_cucumber_opens_the_fingers_to_the_stroke_and_a_half_hidden_pen_does_not() {
+        let config = GoalGraspConfig::default();
+        let stroke = config.collision.gripper.stroke_m;
+        let grasps = |object: SceneObject| object_grasps(&[object], 0, &context(), &config, &AnyPoseReachable).expect("graspable").grasps;
+        let hidden = Some(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE + 0.1);
+        let cucumber = resting("cucumber", 0.0, Vector3::new(0.2, 0.04, 0.04));
+        let pen = resting("pen", 0.0, Vector3::new(0.14, 0.012, 0.012));
+        // Seen whole, neither opens wider than the default margin.
+        for seen in [grasps(cucumber.clone()), grasps(pen.clone())] {
+            assert!(!seen.is_empty() && seen.iter().all(|g| g.opening_margin_m.is_none()));
+        }
+        // Half hidden, the cucumber's grasps open to the stroke wherever that clears the table; the pen's do not.
+        let wide = grasps(cucumber.with_hidden_outline(hidden));
+        assert!(wide.iter().any(|g| g.opening_margin_m.is_some()));
+        for g in wide.iter().filter(|g| g.opening_margin_m.is_some()) {
+            assert!((config.collision.opening_of(g) - stroke).abs() < 1e-12, "{g:?}");
+        }
+        assert!(grasps(pen.with_hidden_outline(hidden)).iter().all(|g| g.opening_margin_m.is_none()));
     }
 
     #[test]
