@@ -691,7 +691,7 @@ pub(crate) fn filter_and_score(
         Some(table) => fit_depth_to_table(&grasp, table, &config.collision),
         None => grasp,
     };
-    // A box or a banana partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
+    // A box or a curved fruit partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
     let open_wide = unsure && family.is_some_and(opens_wide_when_hidden);
     for candidate in candidates {
         let wide = world.as_ref().filter(|_| open_wide).and_then(|world| {
