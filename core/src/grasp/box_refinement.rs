@@ -57,7 +57,10 @@
 //!   ([`refine_circle_geometrically`]: on the near half a camera sees,
 //!   Kasa's circle came out 5 mm small on a 29 mm can). A large cylinder half hidden behind a
 //!   neighbour had RCV's box 7-8 mm narrow and off its axis, which put a
-//!   side pinch's finger inside it. A cylinder's box floating over the
+//!   side pinch's finger inside it. Where a neighbour hides the foot and
+//!   leaves a short arc of the band, the circle is recentred on the top
+//!   face's centre where that face is seen all round
+//!   ([`recentre_on_top_face`]). A cylinder's box floating over the
 //!   table with nothing under it is first stood on the table
 //!   ([`stood_on_the_table`]), which shows whether it stands; one whose
 //!   longest edge leans from gravity by 10 to 30 degrees
@@ -382,7 +385,8 @@ fn fit_upright(
     let (cx, cy, radius) = fit_circle(&ring)?;
     let (cx, cy, radius) = match band {
         Band::Middle => recentre_on_fruit_centre(&local, top, &ring, (cx, cy, radius)),
-        Band::Body | Band::LeaningBody => refine_circle_geometrically(&ring, (cx, cy, radius)),
+        Band::Body => recentre_on_top_face(&local, top, &ring, refine_circle_geometrically(&ring, (cx, cy, radius))),
+        Band::LeaningBody => refine_circle_geometrically(&ring, (cx, cy, radius)),
         Band::Rim | Band::RingFace => {
             let camera = table_coords(&Point3::origin(), frame, table);
             let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y));
@@ -805,6 +809,98 @@ pub fn fit_centred_ellipse(points: &[(f64, f64)]) -> Option<(f64, f64, f64)> {
     }
     let axis = eigen.eigenvectors.column(i_major);
     Some((1.0 / l_major.sqrt(), 1.0 / l_minor.sqrt(), axis.y.atan2(axis.x)))
+}
+
+/// A standing cylinder's top face (a can's lid, a bottle's cap): its points
+/// within this much under the top, metres. The side's points within it,
+/// seen on the camera's side only, would pull a centroid towards the camera.
+pub const TOP_FACE_DEPTH_M: f64 = 0.003;
+/// The top face is seen all round when each of this many sectors about its
+/// centre holds some of its points at least [`TOP_FACE_SECTOR_REACH`] of its
+/// reach from the centre.
+pub const TOP_FACE_SECTORS: usize = 8;
+/// See [`TOP_FACE_SECTORS`]: a disc reaches its rim in every direction; a
+/// disc cut by a neighbour's edge only reaches the cut on that side. Half the
+/// reach let through a large can's top cut along a chord near its centre
+/// (seed 6387 of the occluded trials).
+pub const TOP_FACE_SECTOR_REACH: f64 = 0.8;
+/// The quantiles of the top face's points along each level axis whose
+/// midpoint is its centre: not the extremes, which a flying pixel moves.
+pub const TOP_FACE_EDGE_QUANTILE: f64 = 0.01;
+/// A body circle whose centre is farther than this from the top face's
+/// centre is recentred on it, metres **(decision)**: twice the simulated
+/// camera's depth noise. On six cans whose foot a neighbour hid (the unit
+/// tests) the band's circle came up to 3.3 mm off, the top face's centre
+/// within 1.3 mm.
+pub const TOP_FACE_CENTRE_TOLERANCE_M: f64 = 0.003;
+
+/// A body band holding less than this share of the cylinder's side points
+/// between the band's foot and the top face is mostly hidden **(decision)**:
+/// seen whole, it held 0.38-0.46 of them on three large cans of the occluded
+/// trials, and 0.06-0.08 on two cans whose foot a neighbour hid (seeds 6273
+/// and 6459). On a large can whose band was seen whole, its top face cut at
+/// one corner by a neighbour taller than it came 4.5 mm off the axis (6392).
+pub const MAX_HIDDEN_BAND_SHARE: f64 = 0.2;
+
+/// A standing cylinder's body circle recentred on its top face's centre
+/// **(decision, beyond the thesis)** where the body band is mostly hidden
+/// (it holds less than [`MAX_HIDDEN_BAND_SHARE`] of the side's points), the
+/// face is seen all round and the circle's centre is more than
+/// [`TOP_FACE_CENTRE_TOLERANCE_M`] from it;
+/// the radius is then the median of the band's distances from the new
+/// centre. A lid, a cap or a can's top is centred on the axis whatever its
+/// radius, and a camera above sees all of it where a neighbour in front
+/// hides the foot: the body band of a small cylinder whose lower half was
+/// hidden kept 44 points on a short arc, and its circle came 5.8 mm off the
+/// axis and 5.8 mm small (seed 6273 of the occluded trials), which put the
+/// palm into it; the top face's centre was within 1.1 mm of the circle
+/// through the whole seen side.
+fn recentre_on_top_face(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circle: (f64, f64, f64)) -> (f64, f64, f64) {
+    let face: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= top - TOP_FACE_DEPTH_M).map(|q| (q.x, q.y)).collect();
+    // The band's share of the side between its foot and the top face: about half where the side is seen whole.
+    let side = local.iter().filter(|q| q.z >= BODY_BAND.0 * top && q.z < top - TOP_FACE_DEPTH_M).count();
+    if ring.is_empty() || ring.len() as f64 >= MAX_HIDDEN_BAND_SHARE * side as f64 {
+        return circle;
+    }
+    let Some((fx, fy)) = top_face_centre(&face) else { return circle };
+    if (fx - circle.0).hypot(fy - circle.1) <= TOP_FACE_CENTRE_TOLERANCE_M {
+        return circle;
+    }
+    let radius = percentile(ring.iter().map(|(x, y)| (x - fx).hypot(y - fy)).collect(), 0.5);
+    (fx, fy, radius)
+}
+
+/// The centre of a level face seen all round: the midpoint of its points'
+/// [`TOP_FACE_EDGE_QUANTILE`] quantiles along each axis (a disc's in any
+/// direction), or `None` for too few points or a face some of whose
+/// [`TOP_FACE_SECTORS`] about that centre hold no point out to
+/// [`TOP_FACE_SECTOR_REACH`] of its reach (a face cut by a neighbour, whose
+/// midpoint moves towards the seen part).
+pub fn top_face_centre(face: &[(f64, f64)]) -> Option<(f64, f64)> {
+    if face.len() < MIN_FIT_POINTS {
+        return None;
+    }
+    let midpoint = |values: Vec<f64>| {
+        let mut sorted = values;
+        sorted.sort_by(f64::total_cmp);
+        let (lo, hi) = (nearest_rank(&sorted, TOP_FACE_EDGE_QUANTILE), nearest_rank(&sorted, 1.0 - TOP_FACE_EDGE_QUANTILE));
+        ((lo + hi) / 2.0, (hi - lo) / 2.0)
+    };
+    let (cx, reach_x) = midpoint(face.iter().map(|p| p.0).collect());
+    let (cy, reach_y) = midpoint(face.iter().map(|p| p.1).collect());
+    let reach = reach_x.max(reach_y);
+    if reach <= 0.0 {
+        return None;
+    }
+    let mut seen = [false; TOP_FACE_SECTORS];
+    for (x, y) in face {
+        let (dx, dy) = (x - cx, y - cy);
+        if dx.hypot(dy) >= TOP_FACE_SECTOR_REACH * reach {
+            let turn = (dy.atan2(dx) + std::f64::consts::PI) / std::f64::consts::TAU;
+            seen[((turn * TOP_FACE_SECTORS as f64) as usize).min(TOP_FACE_SECTORS - 1)] = true;
+        }
+    }
+    seen.iter().all(|&s| s).then_some((cx, cy))
 }
 
 /// The cap of a fruit its apex is fitted to: the points within this fraction of its height under the top.
@@ -1743,6 +1839,95 @@ mod tests {
         let grounded = refine(&over_36_mm, &floating, &[]);
         assert!((grounded.size - Vector3::new(0.037, 0.066, 0.037)).abs().max() < 5e-4, "{:?}", grounded.size);
         assert!((grounded.center - (axis - Vector3::y() * 0.033)).norm() < 5e-4, "{:?}", grounded.center);
+    }
+
+    /// What the camera at the origin sees of a can standing on the table (camera
+    /// y = 0.5) with its foot at `axis`: radius `radius`, `height` tall, its
+    /// side facing the camera over a neighbour in front that hides it up to
+    /// 0.9 of its height where it faces the camera and on one side, and down
+    /// to 0.45 at the other flank (the neighbour's top edge slants), and its
+    /// whole top face, with 1.5 mm of depth noise along the rays.
+    fn can_over_a_slanted_neighbour(axis: &Point3<f64>, radius: f64, height: f64, seed: u64) -> Vec<Point3<f64>> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let noise = Normal::new(0.0, 0.0015).expect("a spread");
+        // As sparse as the camera's pixels at 0.7 m: every fourth degree, every 2.8 mm up.
+        let mut points: Vec<Point3<f64>> = seen_bottle_side(axis, (radius, 1.0, radius), height, 40, 0.0)
+            .into_iter()
+            .step_by(4)
+            .filter(|p| {
+                // The azimuth from the side facing the camera, positive to the right (+x).
+                let (facing, radial) = (Vector2::new(-axis.x, -axis.z).normalize(), Vector2::new(p.x - axis.x, p.z - axis.z).normalize());
+                let azimuth = (facing.x * radial.y - facing.y * radial.x).atan2(facing.dot(&radial)).to_degrees();
+                (axis.y - p.y) >= height * (0.9 - 0.45 * (-azimuth).clamp(0.0, 90.0) / 90.0)
+            })
+            .collect();
+        for i in 0..360 {
+            let a = std::f64::consts::TAU * f64::from(i) / 360.0;
+            let radial = Vector3::new(a.cos(), 0.0, a.sin());
+            points.extend((1..=10).map(|k| axis - Vector3::y() * height + radial * (radius * f64::from(k) / 10.0)));
+        }
+        points.into_iter().map(|p| p + p.coords.normalize() * noise.sample(&mut rng)).collect()
+    }
+
+    #[test]
+    fn a_can_whose_foot_is_hidden_is_centred_on_its_top_face() {
+        // A small can (61.3 mm across, 112 mm tall) behind a neighbour that hides its foot, as in seed 6273 of the occluded trials.
+        let (radius, height) = (0.03065, 0.112);
+        let mut recentred = 0;
+        for (seed, x) in [(1, 0.0), (2, 0.04), (3, -0.05), (4, 0.02), (5, -0.02), (6, 0.0)] {
+            let axis = Point3::new(x, 0.5, 0.5);
+            let points = can_over_a_slanted_neighbour(&axis, radius, height, seed);
+            // RCV's box of what shows over the neighbour, 60 mm tall and 4 mm off, stood on the table by the refinement.
+            let seen = OrientedBox3 { center: axis - Vector3::y() * 0.08 + Vector3::new(0.004, 0.0, 0.0), size: Vector3::new(0.064, 0.06, 0.064), rotation: Rotation3::identity() };
+            let done = refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
+            assert!((done.size.y - height).abs() < 3e-3, "seed {seed}: {:?}", done.size);
+            let error = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm().max((done.size.x / 2.0 - radius).abs());
+            // The body band's circle alone, on the short arc the neighbour leaves of it.
+            let frame = upright_frame(&seen, &Vector3::y());
+            let local: Vec<Vector3<f64>> = points.iter().map(|p| table_coords(p, &frame, &table())).collect();
+            let top = percentile(local.iter().map(|q| q.z).collect(), TOP_PERCENTILE);
+            let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= BODY_BAND.0 * top && q.z <= BODY_BAND.1 * top).map(|q| (q.x, q.y)).collect();
+            let band = refine_circle_geometrically(&ring, fit_circle(&ring).expect("a circle"));
+            let at = table_coords(&axis, &frame, &table());
+            let band_error = (band.0 - at.x).hypot(band.1 - at.y).max((band.2 - radius).abs());
+            // Never worse than the band's circle; where that is 5 mm off or more (8-11 mm on three of the six), within 1 mm.
+            assert!(error <= band_error + 1e-9, "seed {seed}: {error} m off, the band's circle {band_error}");
+            if band_error > 5e-3 {
+                assert!(error < 1e-3, "seed {seed}: {error} m off, the band's circle {band_error}");
+                recentred += 1;
+            }
+        }
+        assert!(recentred >= 3, "only {recentred} band circles were far off");
+        // A can whose band is seen whole keeps its band's circle, even where its top face's centre comes
+        // 5 mm off (a taller neighbour cut the face's corner on a large can of the occluded trials, seed 6392).
+        let axis = Point3::new(0.0, 0.5, 0.5);
+        let mut points = seen_bottle_side(&axis, (radius, 1.0, radius), height, 40, 0.0).into_iter().step_by(4).collect::<Vec<_>>();
+        let face_centre = axis - Vector3::y() * height + Vector3::new(0.005, 0.0, 0.0);
+        for i in 0..360 {
+            let a = std::f64::consts::TAU * f64::from(i) / 360.0;
+            points.extend((1..=10).map(|k| face_centre + Vector3::new(a.cos(), 0.0, a.sin()) * (radius * f64::from(k) / 10.0)));
+        }
+        let seen = OrientedBox3 { center: axis - Vector3::y() * (height / 2.0), size: Vector3::new(0.064, height, 0.064), rotation: Rotation3::identity() };
+        let done = refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
+        let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
+        assert!(off < 1e-3 && (done.size.x / 2.0 - radius).abs() < 1e-3, "{:?} is {off} m off the axis, {:?}", done.center, done.size);
+    }
+
+    #[test]
+    fn a_top_face_cut_by_a_neighbour_gives_no_centre() {
+        let disc: Vec<(f64, f64)> =
+            (0..360).flat_map(|i| (1..=10).map(move |k| (f64::from(i).to_radians(), 0.03 * f64::from(k) / 10.0))).map(|(a, r)| (0.1 + r * a.cos(), -0.2 + r * a.sin())).collect();
+        let (cx, cy) = top_face_centre(&disc).expect("seen all round");
+        assert!((cx - 0.1).abs() < 5e-4 && (cy + 0.2).abs() < 5e-4, "({cx}, {cy})");
+        // Cut along a diagonal, the face's midpoint moves 4 mm towards what is seen, and the far sectors hold nothing.
+        let cut: Vec<(f64, f64)> = disc.iter().copied().filter(|(x, y)| (x - 0.1) + (y + 0.2) >= 0.0).collect();
+        assert_eq!(top_face_centre(&cut), None);
+        // Cut along a chord 2 mm past the centre, as a large can's top was (seed 6387 of the occluded trials).
+        let chord: Vec<(f64, f64)> = disc.iter().copied().filter(|(_, y)| y + 0.2 <= 0.002).collect();
+        assert_eq!(top_face_centre(&chord), None);
+        assert_eq!(top_face_centre(&disc[..3]), None);
     }
 
     #[test]
