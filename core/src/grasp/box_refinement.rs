@@ -856,12 +856,12 @@ pub const MAX_HIDDEN_BAND_SHARE: f64 = 0.2;
 /// palm into it; the top face's centre was within 1.1 mm of the circle
 /// through the whole seen side.
 fn recentre_on_top_face(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], circle: (f64, f64, f64)) -> (f64, f64, f64) {
-    let face: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= top - TOP_FACE_DEPTH_M).map(|q| (q.x, q.y)).collect();
     // The band's share of the side between its foot and the top face: about half where the side is seen whole.
     let side = local.iter().filter(|q| q.z >= BODY_BAND.0 * top && q.z < top - TOP_FACE_DEPTH_M).count();
     if ring.is_empty() || ring.len() as f64 >= MAX_HIDDEN_BAND_SHARE * side as f64 {
         return circle;
     }
+    let face: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= top - TOP_FACE_DEPTH_M).map(|q| (q.x, q.y)).collect();
     let Some((fx, fy)) = top_face_centre(&face) else { return circle };
     if (fx - circle.0).hypot(fy - circle.1) <= TOP_FACE_CENTRE_TOLERANCE_M {
         return circle;
@@ -1863,12 +1863,18 @@ mod tests {
                 (axis.y - p.y) >= height * (0.9 - 0.45 * (-azimuth).clamp(0.0, 90.0) / 90.0)
             })
             .collect();
-        for i in 0..360 {
-            let a = std::f64::consts::TAU * f64::from(i) / 360.0;
-            let radial = Vector3::new(a.cos(), 0.0, a.sin());
-            points.extend((1..=10).map(|k| axis - Vector3::y() * height + radial * (radius * f64::from(k) / 10.0)));
-        }
+        points.extend(top_face_disc(&(axis - Vector3::y() * height), radius));
         points.into_iter().map(|p| p + p.coords.normalize() * noise.sample(&mut rng)).collect()
+    }
+
+    /// A level disc of `radius` about `centre` (the camera's y is down), on 360 azimuths and 10 rings.
+    fn top_face_disc(centre: &Point3<f64>, radius: f64) -> Vec<Point3<f64>> {
+        (0..360)
+            .flat_map(|i| {
+                let a = std::f64::consts::TAU * f64::from(i) / 360.0;
+                (1..=10).map(move |k| centre + Vector3::new(a.cos(), 0.0, a.sin()) * (radius * f64::from(k) / 10.0))
+            })
+            .collect()
     }
 
     #[test]
@@ -1904,11 +1910,7 @@ mod tests {
         // 5 mm off (a taller neighbour cut the face's corner on a large can of the occluded trials, seed 6392).
         let axis = Point3::new(0.0, 0.5, 0.5);
         let mut points = seen_bottle_side(&axis, (radius, 1.0, radius), height, 40, 0.0).into_iter().step_by(4).collect::<Vec<_>>();
-        let face_centre = axis - Vector3::y() * height + Vector3::new(0.005, 0.0, 0.0);
-        for i in 0..360 {
-            let a = std::f64::consts::TAU * f64::from(i) / 360.0;
-            points.extend((1..=10).map(|k| face_centre + Vector3::new(a.cos(), 0.0, a.sin()) * (radius * f64::from(k) / 10.0)));
-        }
+        points.extend(top_face_disc(&(axis - Vector3::y() * height + Vector3::new(0.005, 0.0, 0.0)), radius));
         let seen = OrientedBox3 { center: axis - Vector3::y() * (height / 2.0), size: Vector3::new(0.064, height, 0.064), rotation: Rotation3::identity() };
         let done = refine_box_with_points(&seen, ShapeFamily::Cylinder, &points, &Vector3::y(), Some(&table()));
         let off = Vector3::new(done.center.x - axis.x, 0.0, done.center.z - axis.z).norm();
