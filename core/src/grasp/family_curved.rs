@@ -66,7 +66,12 @@ impl Quadratic {
 /// The least-squares quadratic through the points' (x, z), or `None` when
 /// there are too few points or their x values cannot fix a parabola.
 pub fn fit_quadratic(points_in_object: &[Point3<f64>]) -> Option<Quadratic> {
-    if points_in_object.len() < MIN_FIT_POINTS {
+    fit_quadratic_through(points_in_object, MIN_FIT_POINTS)
+}
+
+/// [`fit_quadratic`] through at least `fewest` points.
+fn fit_quadratic_through(points_in_object: &[Point3<f64>], fewest: usize) -> Option<Quadratic> {
+    if points_in_object.len() < fewest.max(3) {
         return None;
     }
     // Scaled abscissa keeps the normal equations well conditioned at any size.
@@ -126,9 +131,9 @@ pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let object_from_chord = chord_frame(chord_angle(input.points_in_object));
     let chord_from_object = object_from_chord.inverse();
     let points_in_chord: Vec<Point3<f64>> = input.points_in_object.iter().map(|p| chord_from_object * p).collect();
-    let curve = fit_quadratic(&points_in_chord).unwrap_or(Quadratic { a: 0.0, b: 0.0, c: 0.0 });
+    let mean = fit_quadratic(&points_in_chord).unwrap_or(Quadratic { a: 0.0, b: 0.0, c: 0.0 });
     let up_in_chord = chord_from_object * -input.gravity_in_object.into_inner();
-    let curve = fit_ridge(&points_in_chord, &up_in_chord, &curve).unwrap_or(curve);
+    let curve = fit_ridge(&points_in_chord, &up_in_chord, &mean).unwrap_or(mean);
     let (x_lo, x_hi) = if points_in_chord.len() >= MIN_FIT_POINTS {
         value_range(points_in_chord.iter().map(|p| p.x))
     } else {
@@ -163,10 +168,18 @@ pub const RIDGE_SLICE_M: f64 = 0.015;
 pub const RIDGE_CAP_FRACTION: f64 = 0.25;
 /// Fewest points in a slice's cap for a ridge point.
 pub const MIN_RIDGE_SLICE_POINTS: usize = 8;
-/// Fewest ridge points for the ridge's curve.
-pub const MIN_RIDGE_SLICES: usize = MIN_FIT_POINTS;
+/// Fewest ridge points for the ridge's curve **(decision)**: one more than a
+/// quadratic needs. A banana half hidden behind a neighbour shows 4-5
+/// slices with a ridge, and the curve through all its points then took
+/// the seen arm's chord: 13-20 degrees off the true normal where the ridge
+/// points' curve was within 7 (6033, 6043 and 6472 of the occluded trials,
+/// checked against the true centreline).
+pub const MIN_RIDGE_SLICES: usize = 4;
 /// The thickness axis must be within this cosine of the vertical for a ridge.
 pub const RIDGE_VERTICAL_COS: f64 = 0.9;
+
+/// Most slices missing between two ridge points of one run of them.
+pub const MAX_RIDGE_GAP_SLICES: usize = 1;
 
 /// The object's curve from its ridge **(decision, beyond Alg. 6)**: the
 /// quadratic through the highest line along the fruit's top, or `None` where
@@ -183,6 +196,13 @@ pub const RIDGE_VERTICAL_COS: f64 = 0.9;
 /// ([`RIDGE_SLICE_M`]) the points within [`RIDGE_CAP_FRACTION`] of the
 /// thickness under the top, straightened along `prior`'s slope, get a
 /// parabola in height across the fruit; its vertex is the ridge point.
+///
+/// The curve goes through the longest run of ridge points with at most
+/// [`MAX_RIDGE_GAP_SLICES`] slices missing between neighbours **(decision)**:
+/// a slice cut by a neighbour's shadow can give a vertex off the fruit's
+/// top, and a lone one 75 mm from the other four bent their curve until its
+/// grasps closed 50 degrees off the banana's normal (3053 of the grasp
+/// trials, held with the curve through all the points).
 pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Quadratic) -> Option<Quadratic> {
     let up = up.try_normalize(1e-12)?;
     if up.y.abs() < RIDGE_VERTICAL_COS || points_in_chord.len() < MIN_FIT_POINTS {
@@ -193,8 +213,9 @@ pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Qua
     let cap_depth = RIDGE_CAP_FRACTION * (hi_h - lo_h);
     let (x_lo, x_hi) = value_range(points_in_chord.iter().map(|p| p.x));
     let slices = ((x_hi - x_lo) / RIDGE_SLICE_M).floor().max(1.0) as usize;
-    let mut ridge = Vec::with_capacity(slices);
-    for centre in bin_centres(x_lo, x_hi, slices) {
+    // (slice index, ridge point)
+    let mut ridge: Vec<(usize, Point3<f64>)> = Vec::with_capacity(slices);
+    for (index, centre) in bin_centres(x_lo, x_hi, slices).enumerate() {
         let slope = prior.slope(centre);
         let slice: Vec<(f64, f64)> = points_in_chord
             .iter()
@@ -207,13 +228,26 @@ pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Qua
             continue;
         }
         if let Some(vertex) = symmetric_vertex(&cap) {
-            ridge.push(Point3::new(centre, 0.0, vertex));
+            ridge.push((index, Point3::new(centre, 0.0, vertex)));
         }
     }
-    if ridge.len() < MIN_RIDGE_SLICES {
-        return None;
+    let run: Vec<Point3<f64>> = longest_run(&ridge, MAX_RIDGE_GAP_SLICES + 1).iter().map(|(_, p)| *p).collect();
+    fit_quadratic_through(&run, MIN_RIDGE_SLICES)
+}
+
+/// The longest stretch of `indexed` (sorted by index) whose neighbours' indices differ by at most `max_step`.
+fn longest_run<T>(indexed: &[(usize, T)], max_step: usize) -> &[(usize, T)] {
+    let mut best = &indexed[..0];
+    let mut start = 0;
+    for end in 1..=indexed.len() {
+        if end == indexed.len() || indexed[end].0 - indexed[end - 1].0 > max_step {
+            if end - start > best.len() {
+                best = &indexed[start..end];
+            }
+            start = end;
+        }
     }
-    fit_quadratic(&ridge)
+    best
 }
 
 /// Refits of [`symmetric_vertex`]'s window.
@@ -364,6 +398,11 @@ mod tests {
         points
     }
 
+    /// The angle between the normals of `q` and `truth` at `x`, degrees.
+    fn normal_error_deg(q: &Quadratic, truth: &Quadratic, x: f64) -> f64 {
+        (q.slope(x).atan() - truth.slope(x).atan()).abs().to_degrees()
+    }
+
     #[test]
     fn the_ridge_of_a_half_seen_banana_gives_its_centreline_where_the_points_mean_does_not() {
         let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
@@ -373,20 +412,68 @@ mod tests {
             let points = seen_banana(eye);
             let mean = fit_quadratic(&points).expect("points");
             let ridge = fit_ridge(&points, &up, &mean).expect("a ridge");
-            let normal_error_deg = |q: &Quadratic, x: f64| (q.slope(x).atan() - truth.slope(x).atan()).abs().to_degrees();
-            for x in [-0.04, 0.0, 0.04] {
-                assert!(normal_error_deg(&ridge, x) < 1.0, "eye {eye}, x {x}: {ridge:?}");
+                for x in [-0.04, 0.0, 0.04] {
+                assert!(normal_error_deg(&ridge, &truth, x) < 1.0, "eye {eye}, x {x}: {ridge:?}");
                 assert!((ridge.value(x) - truth.value(x)).abs() < 1e-3, "eye {eye}, x {x}: {ridge:?}");
             }
             // The mean of the seen points is pulled towards the camera, and by
             // how much changes along the bend: its normal turns by more than
             // 2.5 degrees or it sits more than 5 mm off at the bend.
-            let worst_mean_deg = [-0.04, 0.0, 0.04].map(|x| normal_error_deg(&mean, x)).into_iter().fold(0.0, f64::max);
+            let worst_mean_deg = [-0.04, 0.0, 0.04].map(|x| normal_error_deg(&mean, &truth, x)).into_iter().fold(0.0, f64::max);
             assert!(worst_mean_deg > 2.5 || (mean.value(0.0) - truth.value(0.0)).abs() > 0.005, "eye {eye}: {mean:?}");
             // Not lying flat (y horizontal): no ridge; nor from a handful of points.
             assert!(fit_ridge(&points, &Vector3::x(), &mean).is_none());
             assert!(fit_ridge(&points[..40], &up, &mean).is_none());
         }
+    }
+
+    #[test]
+    fn the_ridge_of_a_banana_seen_along_one_arm_still_gives_its_curve() {
+        // A neighbour hides all but the arm from x = -0.09 to -0.025: 65 mm, four slices with a ridge point.
+        let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
+        let up = Vector3::y();
+        for eye in [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0]].map(Point3::from) {
+            let points: Vec<Point3<f64>> = seen_banana(eye).into_iter().filter(|p| p.x <= -0.025).collect();
+            let mean = fit_quadratic(&points).expect("points");
+            let ridge = fit_ridge(&points, &up, &mean).expect("a ridge from four slices");
+            for x in [-0.08, -0.055, -0.03] {
+                assert!(normal_error_deg(&ridge, &truth, x) < 3.0, "eye {eye}, x {x}: {ridge:?}");
+            }
+            // The curve through all the seen points takes the arm's chord: 10-15 degrees off the normal at its ends.
+            let worst_mean_deg = [-0.08, -0.03].map(|x| normal_error_deg(&mean, &truth, x)).into_iter().fold(0.0, f64::max);
+            assert!(worst_mean_deg > 8.0, "eye {eye}: {mean:?}");
+        }
+    }
+
+    #[test]
+    fn a_lone_slice_far_from_the_ridge_does_not_bend_it() {
+        // One arm seen (x <= -0.025) and, through a gap, a patch 2 cm off the
+        // fruit (a neighbour's top) at x in [0.05, 0.065]: five slices apart.
+        let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
+        let up = Vector3::y();
+        for eye in [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0]].map(Point3::from) {
+            let seen = seen_banana(eye);
+            let arm = seen.iter().copied().filter(|p| p.x <= -0.025);
+            let patch = seen.iter().filter(|p| (0.05..=0.065).contains(&p.x)).map(|p| p + Vector3::new(0.0, 0.0, 0.02));
+            let points: Vec<Point3<f64>> = arm.chain(patch).collect();
+            let mean = fit_quadratic(&points).expect("points");
+            let ridge = fit_ridge(&points, &up, &mean).expect("a ridge from the arm");
+            for x in [-0.08, -0.055, -0.03] {
+                assert!(normal_error_deg(&ridge, &truth, x) < 3.0, "eye {eye}, x {x}: {ridge:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_longest_run_allows_one_missing_slice_between_neighbours() {
+        let at = |indices: &[usize]| indices.iter().map(|&i| (i, ())).collect::<Vec<_>>();
+        let run = |indices: &[usize]| longest_run(&at(indices), 2).iter().map(|(i, _)| *i).collect::<Vec<_>>();
+        assert_eq!(run(&[0, 5, 6, 8, 9]), vec![5, 6, 8, 9]);
+        assert_eq!(run(&[0, 1, 2, 6, 7]), vec![0, 1, 2]);
+        assert_eq!(run(&[3]), vec![3]);
+        assert!(run(&[]).is_empty());
+        // Ties keep the first.
+        assert_eq!(run(&[0, 1, 5, 6]), vec![0, 1]);
     }
 
     #[test]
