@@ -201,7 +201,7 @@ pub const MAX_RIDGE_GAP_SLICES: usize = 1;
 /// [`MAX_RIDGE_GAP_SLICES`] slices missing between neighbours **(decision)**:
 /// a slice cut by a neighbour's shadow can give a vertex off the fruit's
 /// top, and a lone one 75 mm from the other four bent their curve until its
-/// grasps closed 50 degrees off the banana's normal (3053 of the grasp
+/// grasps closed up to 50 degrees off a contact normal (3053 of the grasp
 /// trials, held with the curve through all the points).
 pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Quadratic) -> Option<Quadratic> {
     let up = up.try_normalize(1e-12)?;
