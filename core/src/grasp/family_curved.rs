@@ -35,7 +35,7 @@
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
-use super::{GeneratorInput, Grasp, bin_centres, value_range};
+use super::{GeneratorInput, Grasp, bin_centres, longest_run, value_range};
 
 /// Fewest points for the quadratic fit.
 pub const MIN_FIT_POINTS: usize = 6;
@@ -231,23 +231,9 @@ pub fn fit_ridge(points_in_chord: &[Point3<f64>], up: &Vector3<f64>, prior: &Qua
             ridge.push((index, Point3::new(centre, 0.0, vertex)));
         }
     }
-    let run: Vec<Point3<f64>> = longest_run(&ridge, MAX_RIDGE_GAP_SLICES + 1).iter().map(|(_, p)| *p).collect();
+    let run = longest_run(&ridge, |(before, _), (after, _)| after - before <= MAX_RIDGE_GAP_SLICES + 1);
+    let run: Vec<Point3<f64>> = run.iter().map(|(_, p)| *p).collect();
     fit_quadratic_through(&run, MIN_RIDGE_SLICES)
-}
-
-/// The longest stretch of `indexed` (sorted by index) whose neighbours' indices differ by at most `max_step`.
-fn longest_run<T>(indexed: &[(usize, T)], max_step: usize) -> &[(usize, T)] {
-    let mut best = &indexed[..0];
-    let mut start = 0;
-    for end in 1..=indexed.len() {
-        if end == indexed.len() || indexed[end].0 - indexed[end - 1].0 > max_step {
-            if end - start > best.len() {
-                best = &indexed[start..end];
-            }
-            start = end;
-        }
-    }
-    best
 }
 
 /// Refits of [`symmetric_vertex`]'s window.
@@ -467,7 +453,7 @@ mod tests {
     #[test]
     fn the_longest_run_allows_one_missing_slice_between_neighbours() {
         let at = |indices: &[usize]| indices.iter().map(|&i| (i, ())).collect::<Vec<_>>();
-        let run = |indices: &[usize]| longest_run(&at(indices), 2).iter().map(|(i, _)| *i).collect::<Vec<_>>();
+        let run = |indices: &[usize]| longest_run(&at(indices), |(a, _), (b, _)| b - a <= 2).iter().map(|(i, _)| *i).collect::<Vec<_>>();
         assert_eq!(run(&[0, 5, 6, 8, 9]), vec![5, 6, 8, 9]);
         assert_eq!(run(&[0, 1, 2, 6, 7]), vec![0, 1, 2]);
         assert_eq!(run(&[3]), vec![3]);

@@ -162,6 +162,22 @@ pub(crate) fn bin_centres(lo: f64, hi: f64, n: usize) -> impl Iterator<Item = f6
     (0..n).map(move |i| lo + (i as f64 + 0.5) * step)
 }
 
+/// The longest stretch of `sorted` in which each item `continues` from the
+/// one before it: the first of equal length, empty for no items.
+pub(crate) fn longest_run<T>(sorted: &[T], continues: impl Fn(&T, &T) -> bool) -> &[T] {
+    let mut best = &sorted[..0];
+    let mut start = 0;
+    for end in 1..=sorted.len() {
+        if end == sorted.len() || !continues(&sorted[end - 1], &sorted[end]) {
+            if end - start > best.len() {
+                best = &sorted[start..end];
+            }
+            start = end;
+        }
+    }
+    best
+}
+
 /// The least and the greatest of `values`; (+inf, -inf) for none.
 pub(crate) fn value_range(values: impl IntoIterator<Item = f64>) -> (f64, f64) {
     values.into_iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)))

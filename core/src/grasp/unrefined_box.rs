@@ -24,6 +24,7 @@
 use nalgebra::{Matrix2, Point3, Rotation3, Unit, Vector2, Vector3};
 
 use super::gripper_collision::TablePlane;
+use super::longest_run;
 use super::scene_grasps::TABLE_POINTS_HEIGHT_M;
 use crate::oriented_box::OrientedBox3;
 
@@ -51,7 +52,8 @@ pub fn unrefined_object_box(
         .filter(|(range, _)| range.is_finite())
         .collect();
     candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let largest = largest_continuous_run(&candidates);
+    // The longest run of range-sorted points without a jump above `RANGE_GAP_M`.
+    let largest = longest_run(&candidates, |(near, _), (far, _)| far - near <= RANGE_GAP_M);
     if largest.len() < MIN_POINTS {
         return None;
     }
@@ -89,21 +91,6 @@ pub fn unrefined_object_box(
     let size = Vector3::new(hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]);
     let rotation = Rotation3::from_basis_unchecked(&axes);
     Some(OrientedBox3 { center: Point3::from(centre), size, rotation })
-}
-
-/// The longest run of range-sorted points without a jump above [`RANGE_GAP_M`].
-fn largest_continuous_run(sorted: &[(f64, Point3<f64>)]) -> &[(f64, Point3<f64>)] {
-    let mut best = &sorted[..0];
-    let mut start = 0;
-    for i in 1..=sorted.len() {
-        if i == sorted.len() || sorted[i].0 - sorted[i - 1].0 > RANGE_GAP_M {
-            if i - start > best.len() {
-                best = &sorted[start..i];
-            }
-            start = i;
-        }
-    }
-    best
 }
 
 #[cfg(test)]
