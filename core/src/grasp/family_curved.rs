@@ -398,7 +398,7 @@ mod tests {
             let points = seen_banana(eye);
             let mean = fit_quadratic(&points).expect("points");
             let ridge = fit_ridge(&points, &up, &mean).expect("a ridge");
-                for x in [-0.04, 0.0, 0.04] {
+            for x in [-0.04, 0.0, 0.04] {
                 assert!(normal_error_deg(&ridge, &truth, x) < 1.0, "eye {eye}, x {x}: {ridge:?}");
                 assert!((ridge.value(x) - truth.value(x)).abs() < 1e-3, "eye {eye}, x {x}: {ridge:?}");
             }
