@@ -362,16 +362,22 @@ mod tests {
         }
     }
 
+    /// The centreline of [`seen_banana`]: z = 4.5 x^2 - 0.02.
+    const BANANA_CENTRELINE: Quadratic = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
+
+    /// Cameras above and to one side of [`seen_banana`].
+    const BANANA_EYES: [[f64; 3]; 5] = [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0], [0.4, 0.3, 0.3]];
+
     /// What a camera above and to one side sees of a banana lying flat (y up):
-    /// its centreline z = 4.5 x^2 - 0.02 for x in [-0.09, 0.09], its section an
+    /// its centreline [`BANANA_CENTRELINE`] for x in [-0.09, 0.09], its section an
     /// ellipse 1.45 cm across and 1.9 cm up, the camera at `eye`.
     fn seen_banana(eye: Point3<f64>) -> Vec<Point3<f64>> {
         let (across, up) = (0.0145, 0.019);
         let mut points = Vec::new();
         for i in 0..=180 {
             let x = -0.09 + 0.001 * f64::from(i);
-            let centre = Point3::new(x, 0.0, 4.5 * x * x - 0.02);
-            let sideways = Vector3::new(-9.0 * x, 0.0, 1.0).normalize();
+            let centre = Point3::new(x, 0.0, BANANA_CENTRELINE.value(x));
+            let sideways = Vector3::new(-BANANA_CENTRELINE.slope(x), 0.0, 1.0).normalize();
             for k in 0..120 {
                 let angle = std::f64::consts::TAU * f64::from(k) / 120.0;
                 let p = centre + sideways * (across * angle.cos()) + Vector3::y() * (up * angle.sin());
@@ -389,12 +395,23 @@ mod tests {
         (q.slope(x).atan() - truth.slope(x).atan()).abs().to_degrees()
     }
 
+    /// The mean curve of `points` seen from `eye`, after checking that their
+    /// ridge follows the banana's arm from x = -0.08 to -0.03 to within 3
+    /// degrees of its normal.
+    fn mean_after_the_ridge_follows_the_arm(points: &[Point3<f64>], eye: &Point3<f64>) -> Quadratic {
+        let mean = fit_quadratic(points).expect("points");
+        let ridge = fit_ridge(points, &Vector3::y(), &mean).expect("a ridge from the arm");
+        for x in [-0.08, -0.055, -0.03] {
+            assert!(normal_error_deg(&ridge, &BANANA_CENTRELINE, x) < 3.0, "eye {eye}, x {x}: {ridge:?}");
+        }
+        mean
+    }
+
     #[test]
     fn the_ridge_of_a_half_seen_banana_gives_its_centreline_where_the_points_mean_does_not() {
-        let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
+        let truth = BANANA_CENTRELINE;
         let up = Vector3::y();
-        let eyes = [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0], [0.4, 0.3, 0.3]];
-        for eye in eyes.map(Point3::from) {
+        for eye in BANANA_EYES.map(Point3::from) {
             let points = seen_banana(eye);
             let mean = fit_quadratic(&points).expect("points");
             let ridge = fit_ridge(&points, &up, &mean).expect("a ridge");
@@ -416,17 +433,11 @@ mod tests {
     #[test]
     fn the_ridge_of_a_banana_seen_along_one_arm_still_gives_its_curve() {
         // A neighbour hides all but the arm from x = -0.09 to -0.025: 65 mm, four slices with a ridge point.
-        let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
-        let up = Vector3::y();
-        for eye in [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0]].map(Point3::from) {
+        for eye in BANANA_EYES[..4].iter().copied().map(Point3::from) {
             let points: Vec<Point3<f64>> = seen_banana(eye).into_iter().filter(|p| p.x <= -0.025).collect();
-            let mean = fit_quadratic(&points).expect("points");
-            let ridge = fit_ridge(&points, &up, &mean).expect("a ridge from four slices");
-            for x in [-0.08, -0.055, -0.03] {
-                assert!(normal_error_deg(&ridge, &truth, x) < 3.0, "eye {eye}, x {x}: {ridge:?}");
-            }
+            let mean = mean_after_the_ridge_follows_the_arm(&points, &eye);
             // The curve through all the seen points takes the arm's chord: 10-15 degrees off the normal at its ends.
-            let worst_mean_deg = [-0.08, -0.03].map(|x| normal_error_deg(&mean, &truth, x)).into_iter().fold(0.0, f64::max);
+            let worst_mean_deg = [-0.08, -0.03].map(|x| normal_error_deg(&mean, &BANANA_CENTRELINE, x)).into_iter().fold(0.0, f64::max);
             assert!(worst_mean_deg > 8.0, "eye {eye}: {mean:?}");
         }
     }
@@ -435,18 +446,12 @@ mod tests {
     fn a_lone_slice_far_from_the_ridge_does_not_bend_it() {
         // One arm seen (x <= -0.025) and, through a gap, a patch 2 cm off the
         // fruit (a neighbour's top) at x in [0.05, 0.065]: five slices apart.
-        let truth = Quadratic { a: 4.5, b: 0.0, c: -0.02 };
-        let up = Vector3::y();
-        for eye in [[0.3, 0.5, -0.4], [-0.2, 0.4, 0.5], [0.0, 0.6, -0.3], [0.5, 0.4, 0.0]].map(Point3::from) {
+        for eye in BANANA_EYES[..4].iter().copied().map(Point3::from) {
             let seen = seen_banana(eye);
             let arm = seen.iter().copied().filter(|p| p.x <= -0.025);
             let patch = seen.iter().filter(|p| (0.05..=0.065).contains(&p.x)).map(|p| p + Vector3::new(0.0, 0.0, 0.02));
             let points: Vec<Point3<f64>> = arm.chain(patch).collect();
-            let mean = fit_quadratic(&points).expect("points");
-            let ridge = fit_ridge(&points, &up, &mean).expect("a ridge from the arm");
-            for x in [-0.08, -0.055, -0.03] {
-                assert!(normal_error_deg(&ridge, &truth, x) < 3.0, "eye {eye}, x {x}: {ridge:?}");
-            }
+            mean_after_the_ridge_follows_the_arm(&points, &eye);
         }
     }
 
