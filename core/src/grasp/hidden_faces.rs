@@ -52,6 +52,14 @@ impl BoxFace {
     pub fn outward(&self, bbox: &OrientedBox3) -> Vector3<f64> {
         bbox.rotation.matrix().column(self.axis) * self.sign
     }
+
+    /// Of the faces in `shares` (level faces of `bbox`), the one whose outward
+    /// normal is nearest `direction`; none where no face of them is within 45
+    /// degrees of it.
+    pub fn facing(shares: &[(BoxFace, f64)], bbox: &OrientedBox3, direction: &Vector3<f64>) -> Option<BoxFace> {
+        let along = |face: &BoxFace| face.outward(bbox).dot(direction) / direction.norm();
+        shares.iter().map(|(face, _)| *face).filter(|face| along(face) > std::f64::consts::FRAC_1_SQRT_2).max_by(|a, b| along(a).total_cmp(&along(b)))
+    }
 }
 
 /// Each level face of `bbox` (camera frame) with the share of the samples
@@ -142,25 +150,101 @@ pub fn completed_past_hidden_face(
     let hidden = hidden_faces(shares);
     let [face] = hidden.as_slice() else { return None };
     let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
+    Some((grown_past_face(bbox, *face, other, others, at_least_m, stroke_m, clearance_m), *face))
+}
+
+/// A box the depth image shows partly hidden, completed past its hidden face
+/// from what is seen of its top where that can be **(decision)**.
+/// `seen_top` is the footprint fitted to the seen top with its face shares;
+/// `rcv_box` is RCV's box turned to the seen top's yaw, with its shares.
+/// Where one face of the seen top is hidden, its other three are the
+/// object's own, and the seen top grows past that one
+/// ([`completed_past_hidden_face`]): RCV's box bounds the object from
+/// several views, and its faces can stand off the seen ones (a phone 76 mm
+/// wide half hidden behind a large box came 91 mm wide, its face on the seen
+/// side 15 mm out, seeds 6618 and 6682 of the occluded trials). Where the
+/// seen top has more than one face hidden (the occluder's silhouette runs
+/// on past a corner) but RCV's box only one, the seen top grows past that
+/// face where it shows it hidden too; otherwise RCV's box does. A seen top
+/// grown past its hidden face is at least as long across it as RCV's box,
+/// whatever the neighbours' boxes (a small box 64 mm long, of which 32 mm
+/// showed beside a neighbour whose box touched the seen top, seed 6647).
+/// Returns the box and the outward normal of the face it grew past; none
+/// where neither box has exactly one hidden face.
+#[allow(clippy::too_many_arguments)]
+pub fn completed_from_seen_top(
+    seen_top: Option<(&OrientedBox3, &[(BoxFace, f64)])>,
+    rcv_box: &OrientedBox3,
+    rcv_shares: &[(BoxFace, f64)],
+    others: &[OrientedBox3],
+    at_least_m: f64,
+    stroke_m: f64,
+    clearance_m: f64,
+) -> Option<(OrientedBox3, Vector3<f64>)> {
+    // The seen top grown past `face`, at least as long across it as RCV's box.
+    let top_grown = |top: &OrientedBox3, face: BoxFace, grown: OrientedBox3| {
+        let outward = face.outward(top);
+        (lengthened_past(&grown, face, extent_along(rcv_box, &outward)), outward)
+    };
+    if let Some((top, shares)) = seen_top {
+        if let Some((grown, face)) = completed_past_hidden_face(top, shares, others, at_least_m, stroke_m, clearance_m) {
+            return Some(top_grown(top, face, grown));
+        }
+    }
+    let (rcv_grown, rcv_face) = completed_past_hidden_face(rcv_box, rcv_shares, others, at_least_m, stroke_m, clearance_m)?;
+    let outward = rcv_face.outward(rcv_box);
+    let top_face = seen_top.and_then(|(top, shares)| {
+        let face = BoxFace::facing(shares, top, &outward)?;
+        let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
+        hidden_faces(shares)
+            .contains(&face)
+            .then(|| top_grown(top, face, grown_past_face(top, face, other, others, at_least_m, stroke_m, clearance_m)))
+    });
+    Some(top_face.unwrap_or((rcv_grown, outward)))
+}
+
+/// `bbox` grown out past `face` as [`completed_past_hidden_face`] grows it
+/// past its one hidden face; `other` is the box's other level axis.
+pub fn grown_past_face(
+    bbox: &OrientedBox3,
+    face: BoxFace,
+    other: usize,
+    others: &[OrientedBox3],
+    at_least_m: f64,
+    stroke_m: f64,
+    clearance_m: f64,
+) -> OrientedBox3 {
     let length = if bbox.size[other] <= stroke_m { at_least_m } else { stroke_m - 2.0 * clearance_m };
     let outward = face.outward(bbox);
-    let seen_face = bbox.center + outward * bbox.size[face.axis] / 2.0;
+    let grown_face = bbox.center + outward * bbox.size[face.axis] / 2.0;
     // The slab between the box's face and `growth` past it.
     let slab = |growth: f64| {
         let mut size = bbox.size;
         size[face.axis] = growth;
-        OrientedBox3 { center: seen_face + outward * growth / 2.0, size, ..*bbox }
+        OrientedBox3 { center: grown_face + outward * growth / 2.0, size, ..*bbox }
     };
     let mut growth = length - bbox.size[face.axis];
     while growth > 0.0 && others.iter().any(|o| intersection_volume(&slab(growth), o) > 0.0) {
         growth -= GROWTH_STEP_M;
     }
+    lengthened_past(bbox, face, bbox.size[face.axis] + growth)
+}
+
+/// `bbox` lengthened out past `face` to at least `length` across it, the
+/// face opposite kept where it is.
+fn lengthened_past(bbox: &OrientedBox3, face: BoxFace, length: f64) -> OrientedBox3 {
+    let growth = length - bbox.size[face.axis];
     if growth <= 0.0 {
-        return Some((*bbox, *face));
+        return *bbox;
     }
     let mut size = bbox.size;
-    size[face.axis] += growth;
-    Some((OrientedBox3 { center: bbox.center + outward * growth / 2.0, size, ..*bbox }, *face))
+    size[face.axis] = length;
+    OrientedBox3 { center: bbox.center + face.outward(bbox) * growth / 2.0, size, ..*bbox }
+}
+
+/// The length of `bbox`'s shadow on a line along the unit vector `direction`.
+fn extent_along(bbox: &OrientedBox3, direction: &Vector3<f64>) -> f64 {
+    (0..3).map(|i| bbox.rotation.matrix().column(i).dot(direction).abs() * bbox.size[i]).sum()
 }
 
 /// [`completed_past_hidden_face`] cuts a box's growth back in these steps
@@ -281,5 +365,75 @@ mod tests {
         let shares = hidden_face_shares(&at_edge, &depth_of(&[at_edge]), &camera(), &Vector3::z()).expect("stands on a face");
         assert_eq!(share_of(&shares, 0, 1.0), 1.0, "{shares:?}");
         assert_eq!(share_of(&shares, 0, -1.0), 0.0, "{shares:?}");
+    }
+
+    /// The part of `phone()` seen left of x = 0: 70 x 70 mm.
+    fn seen_half_phone() -> OrientedBox3 {
+        level_box(Point3::new(-0.035, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.07, 0.07, 0.01))
+    }
+
+    #[test]
+    fn a_seen_top_with_one_hidden_face_grows_past_it_with_its_own_sides_not_rcvs() {
+        let depth = depth_of(&[phone(), plate_over(0.0)]);
+        let top = seen_half_phone();
+        let top_shares = hidden_face_shares(&top, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        // RCV's box stands 15 mm off the phone's seen long face at y = +35 mm and runs 20 mm under the plate.
+        let rcv = level_box(Point3::new(-0.025, 0.0075, TABLE_DEPTH_M - 0.005), Vector3::new(0.09, 0.085, 0.01));
+        let rcv_shares = hidden_face_shares(&rcv, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        let (completed, outward) =
+            completed_from_seen_top(Some((&top, &top_shares)), &rcv, &rcv_shares, &[], 0.1, 0.085, 0.003).expect("one hidden face");
+        assert_eq!(outward, Vector3::x());
+        // 100 mm from the seen end at x = -70 mm, and the seen top's 70 mm across, where the phone is.
+        assert!((completed.size - Vector3::new(0.1, 0.07, 0.01)).norm() < 1e-12, "{completed:?}");
+        assert!((completed.center - Point3::new(-0.02, 0.0, TABLE_DEPTH_M - 0.005)).norm() < 1e-12, "{completed:?}");
+        // Without a seen top, RCV's box grows from its own seen end, as wide as it was.
+        let (from_rcv, _) = completed_from_seen_top(None, &rcv, &rcv_shares, &[], 0.1, 0.085, 0.003).expect("one hidden face");
+        assert!((from_rcv.size - Vector3::new(0.1, 0.085, 0.01)).norm() < 1e-12, "{from_rcv:?}");
+        // Neither box with one hidden face: nothing to grow.
+        let open = hidden_face_shares(&phone(), &depth_of(&[phone()]), &camera(), &Vector3::z()).expect("stands on a face");
+        assert_eq!(completed_from_seen_top(Some((&phone(), &open)), &phone(), &open, &[], 0.1, 0.085, 0.003), None);
+    }
+
+    #[test]
+    fn a_seen_top_hidden_on_two_faces_grows_past_the_one_rcvs_box_shows_hidden() {
+        // A strip 20 mm nearer than the phone's top runs along its seen long face (y = +36 to +50 mm):
+        // the seen top's face there looks onto it, RCV's face 17 mm further out looks past it.
+        let strip = level_box(Point3::new(-0.1, 0.043, TABLE_DEPTH_M - 0.025), Vector3::new(0.2, 0.014, 0.01));
+        let depth = depth_of(&[phone(), plate_over(0.0), strip]);
+        let top = seen_half_phone();
+        let top_shares = hidden_face_shares(&top, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        assert_eq!(hidden_faces(&top_shares), vec![BoxFace { axis: 0, sign: 1.0 }, BoxFace { axis: 1, sign: 1.0 }], "{top_shares:?}");
+        let rcv = level_box(Point3::new(-0.035, 0.0085, TABLE_DEPTH_M - 0.005), Vector3::new(0.07, 0.087, 0.01));
+        let rcv_shares = hidden_face_shares(&rcv, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        assert_eq!(hidden_faces(&rcv_shares), vec![BoxFace { axis: 0, sign: 1.0 }], "{rcv_shares:?}");
+        let (completed, outward) =
+            completed_from_seen_top(Some((&top, &top_shares)), &rcv, &rcv_shares, &[], 0.1, 0.085, 0.003).expect("one hidden face");
+        assert_eq!(outward, Vector3::x());
+        assert!((completed.size - Vector3::new(0.1, 0.07, 0.01)).norm() < 1e-12, "{completed:?}");
+        assert!((completed.center.y).abs() < 1e-12, "across, the seen top's: {completed:?}");
+    }
+
+    #[test]
+    fn a_seen_top_is_grown_at_least_as_long_as_rcvs_box_where_a_neighbours_box_blocks_it() {
+        let depth = depth_of(&[phone(), plate_over(0.0)]);
+        let top = seen_half_phone();
+        let top_shares = hidden_face_shares(&top, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        let rcv = level_box(Point3::new(-0.025, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.09, 0.07, 0.01));
+        let rcv_shares = hidden_face_shares(&rcv, &depth, &camera(), &Vector3::z()).expect("stands on a face");
+        // A neighbour's box reaching over the seen top's hidden face.
+        let neighbour = level_box(Point3::new(0.03, 0.0, TABLE_DEPTH_M - 0.05), Vector3::new(0.06, 0.1, 0.1));
+        let (completed, _) =
+            completed_from_seen_top(Some((&top, &top_shares)), &rcv, &rcv_shares, &[neighbour], 0.1, 0.085, 0.003).expect("one hidden face");
+        assert!((completed.size.x - 0.09).abs() < 1e-12, "RCV's 90 mm: {completed:?}");
+        assert!((completed.center.x - completed.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {completed:?}");
+    }
+
+    #[test]
+    fn the_face_facing_a_direction_is_the_nearest_within_45_degrees() {
+        let shares = hidden_face_shares(&phone(), &depth_of(&[phone()]), &camera(), &Vector3::z()).expect("stands on a face");
+        let turned = Vector3::new(1.0, 0.9, 0.0);
+        assert_eq!(BoxFace::facing(&shares, &phone(), &turned), Some(BoxFace { axis: 0, sign: 1.0 }));
+        assert_eq!(BoxFace::facing(&shares, &phone(), &-Vector3::y()), Some(BoxFace { axis: 1, sign: -1.0 }));
+        assert_eq!(BoxFace::facing(&shares, &phone(), &Vector3::z()), None, "the top is not a level face");
     }
 }

@@ -12,7 +12,7 @@ use handover_core::grasp::{
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table, turned_to_seen_footprint};
-use handover_core::grasp::hidden_faces::{completed_past_hidden_face, hidden_face_shares, hidden_faces};
+use handover_core::grasp::hidden_faces::{completed_from_seen_top, hidden_face_shares, hidden_faces};
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::{MIN_POINTS as MIN_REBUILT_POINTS, unrefined_object_box};
 use handover_core::gripper_geometry::XARM_GRIPPER;
@@ -162,12 +162,13 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     let none_hidden = |b: &OrientedBox3| shares_of(b).is_some_and(|shares| hidden_faces(&shares).is_empty());
                     // Where the occluder leaves every face of the seen top in view, the top is the footprint.
                     let (refined, hidden_side) = if family == ShapeFamily::Box && top_hidden() && !none_hidden(&fitted) {
-                        // The seen top gives the yaw, not the sides.
+                        // The seen top gives the yaw; RCV's box, turned to it, the sides where the seen top cannot.
                         let turned = turned_to_seen_footprint(&symmetric, &fitted, &context.gravity);
-                        // The side an occluder hides grows from the face opposite, which is seen.
-                        let shares = shares_of(&turned).unwrap_or_default();
-                        match completed_past_hidden_face(&turned, &shares, &others, HIDDEN_SIDE_AT_LEAST_M, XARM_GRIPPER.stroke_m, SEEN_FACE_CLEARANCE_M) {
-                            Some((grown, face)) => (grown, Some(face.outward(&turned))),
+                        let top_shares = (fitted != symmetric).then(|| shares_of(&fitted)).flatten();
+                        let seen_top = top_shares.as_deref().map(|shares| (&fitted, shares));
+                        let turned_shares = shares_of(&turned).unwrap_or_default();
+                        match completed_from_seen_top(seen_top, &turned, &turned_shares, &others, HIDDEN_SIDE_AT_LEAST_M, XARM_GRIPPER.stroke_m, SEEN_FACE_CLEARANCE_M) {
+                            Some((grown, outward)) => (grown, Some(outward)),
                             None => (lengthen_hidden_side(&turned, &context.gravity, HIDDEN_SIDE_AT_LEAST_M), None),
                         }
                     } else {
