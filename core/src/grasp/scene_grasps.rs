@@ -52,7 +52,9 @@
 //! view can stop short of it. Grasps whose width leaves the fingers less than
 //! [`MIN_STROKE_ROOM_M`] of their stroke come after all the others: they
 //! cannot open their full margin wider than the box. A long fruit's grasps closing along its length
-//! are kept only where none across it is ([`family_sphere::LONG_FRUIT_RATIO`]).
+//! are kept only where none across it is ([`family_sphere::LONG_FRUIT_RATIO`]), and a half-hidden
+//! box's grasps coming in through its hidden face only where none from elsewhere is
+//! ([`comes_through_hidden_face`]).
 //!
 //! # Bad input
 //!
@@ -112,6 +114,22 @@ pub const MAX_HIDDEN_OUTLINE_FOR_CLEARANCE: f64 = 0.15;
 /// held-out and 458 occluded trials, so they keep the narrower opening.
 pub fn opens_wide_when_hidden(family: ShapeFamily) -> bool {
     matches!(family, ShapeFamily::Box | ShapeFamily::Curved)
+}
+
+/// A grasp approaching within this angle of straight in through a box's
+/// hidden face ([`SceneObject::hidden_side`]) comes through it, degrees
+/// **(decision, beyond the thesis)**.
+pub const THROUGH_HIDDEN_FACE_DEG: f64 = 60.0;
+
+/// Whether `grasp` comes in through the face whose outward normal is
+/// `outward` ([`THROUGH_HIDDEN_FACE_DEG`]). Past a face an occluder hides the
+/// object may go on: a remote 181 mm long, of which 50 mm showed, was boxed
+/// 100 mm long, and a grasp coming in level through the box's far end put
+/// the palm through the remote (seed 6570 of the occluded trials); a small
+/// box's grasp closed on the far end of its box, where nothing was (6173).
+/// Such grasps are tried only where none from elsewhere is kept ([`object_grasps`]).
+pub fn comes_through_hidden_face(grasp: &Grasp, outward: &Vector3<f64>) -> bool {
+    grasp.approach().dot(outward) < -THROUGH_HIDDEN_FACE_DEG.to_radians().cos() * outward.norm()
 }
 
 /// Default [`GoalGraspConfig::near_neighbour_opening_margin_m`], metres.
@@ -592,6 +610,15 @@ pub fn object_grasps(
     let run = |candidates: Vec<Grasp>| {
         filter_and_score(objects, index, candidates, Some(frame.family), TargetShape::for_frame(&frame), context, config, reach)
     };
+    // A half-hidden box's grasps coming in through its hidden face only where none from elsewhere is kept.
+    if let Some(outward) = object.hidden_side {
+        let from_the_seen_side: Vec<Grasp> = candidates.iter().filter(|g| !comes_through_hidden_face(g, &outward)).copied().collect();
+        if from_the_seen_side.len() < candidates.len() {
+            if let Ok(found) = run(from_the_seen_side) {
+                return Ok(found);
+            }
+        }
+    }
     // A long fruit's grasps closing along its length only where none across it is kept.
     let length = (frame.family == ShapeFamily::Sphere)
         .then(|| family_sphere::long_axis(&frame.half_extents, &frame.direction_in_object(&gravity).into_inner()))
@@ -1234,6 +1261,35 @@ mod tests {
             // No grasp enters from the +x face next to the wall.
             assert!(grasp.translation.x < 0.03 - 1e-9 || grasp.approach().x > -0.5);
         }
+    }
+
+    #[test]
+    fn a_grasp_comes_through_a_hidden_face_within_60_degrees_of_straight_in() {
+        // Approaching along -x, tilted from it by `degrees` towards -y (down in the camera frame is +y).
+        let approaching = |degrees: f64| {
+            let a = f64::to_radians(degrees);
+            Grasp::from_axes(&Vector3::new(-a.cos(), -a.sin(), 0.0), &Vector3::z(), Point3::origin(), 0.05, 0.02).expect("a grasp")
+        };
+        let outward = Vector3::x() * 2.0;
+        assert!(comes_through_hidden_face(&approaching(0.0), &outward));
+        assert!(comes_through_hidden_face(&approaching(59.0), &outward));
+        assert!(!comes_through_hidden_face(&approaching(61.0), &outward));
+        assert!(!comes_through_hidden_face(&approaching(90.0), &outward), "from above");
+        assert!(!comes_through_hidden_face(&approaching(180.0), &outward), "from the seen side");
+    }
+
+    #[test]
+    fn a_half_hidden_boxs_grasps_do_not_come_through_its_hidden_face_where_others_are_kept() {
+        // A remote lying flat, seen up to x = +5 cm: an occluder hides its +x face, and it may go on past it.
+        let target = resting("remote_control", 0.0, Vector3::new(0.1, 0.025, 0.05));
+        let config = GoalGraspConfig::default();
+        let through = |found: &ObjectGrasps| found.grasps.iter().filter(|g| comes_through_hidden_face(g, &Vector3::x())).count();
+        let open = object_grasps(std::slice::from_ref(&target), 0, &context(), &config, &AnyPoseReachable).expect("graspable");
+        assert!(through(&open) > 0, "in the open some grasps come in level from +x");
+        let hidden = target.with_hidden_side(Some(Vector3::x()));
+        let found = object_grasps(std::slice::from_ref(&hidden), 0, &context(), &config, &AnyPoseReachable).expect("graspable");
+        assert!(!found.grasps.is_empty());
+        assert_eq!(through(&found), 0, "{:?}", found.grasps.iter().map(Grasp::approach).collect::<Vec<_>>());
     }
 
     #[test]

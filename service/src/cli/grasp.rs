@@ -114,11 +114,12 @@ pub const SEEN_FACE_CLEARANCE_M: f64 = 0.003;
 /// ([`hidden_face_shares`]: two phones and a medicine box with 4-12% of
 /// their pixels hidden kept RCV's box, too wide for the stroke or for their
 /// neighbours, seeds 3243, 3482 and 7321 of the trials)
-/// (where neither holds, turned to their seen footprint's yaw,
-/// [`turned_to_seen_footprint`], then grown from the seen face past the one
-/// level face the depth image shows hidden, [`completed_past_hidden_face`],
-/// or where no one face is, their longer level side taken as at least
-/// [`HIDDEN_SIDE_AT_LEAST_M`]),
+/// (where neither holds, grown from the seen face past the one level face
+/// the depth image shows hidden: of the seen top itself, whose other faces are
+/// the object's own, or else of RCV's box turned to the seen top's yaw
+/// ([`turned_to_seen_footprint`]), from the seen top where it shows that face
+/// hidden too ([`completed_from_seen_top`]); where no one face is, RCV's turned
+/// box with its longer level side taken as at least [`HIDDEN_SIDE_AT_LEAST_M`]),
 /// and every upright box but a curved object's grown down onto the table
 /// when it floats just above it ([`rest_on_table`]).
 pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &SceneContext) -> Vec<SceneObject> {
