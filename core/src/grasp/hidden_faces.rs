@@ -224,6 +224,7 @@ pub fn grown_past_face(
         OrientedBox3 { center: grown_face + outward * growth / 2.0, size, ..*bbox }
     };
     let mut growth = length - bbox.size[face.axis];
+    let others: Vec<OrientedBox3> = others.iter().map(|o| o.grown(-NEIGHBOUR_BOX_SLACK_M)).collect();
     while growth > 0.0 && others.iter().any(|o| intersection_volume(&slab(growth), o) > 0.0) {
         growth -= GROWTH_STEP_M;
     }
@@ -246,6 +247,13 @@ fn lengthened_past(bbox: &OrientedBox3, face: BoxFace, length: f64) -> OrientedB
 fn extent_along(bbox: &OrientedBox3, direction: &Vector3<f64>) -> f64 {
     (0..3).map(|i| bbox.rotation.matrix().column(i).dot(direction).abs() * bbox.size[i]).sum()
 }
+
+/// A neighbour's box stops a box's growth ([`grown_past_face`]) only where it
+/// reaches this far into the growth, metres **(decision)**: its faces are
+/// within a few millimetres, and the corner of a round neighbour's box is
+/// not the neighbour (a jar's box 4 mm from a medicine box's side reached
+/// 1 mm into the slab past the box's hidden end, seed 6279).
+pub const NEIGHBOUR_BOX_SLACK_M: f64 = 0.003;
 
 /// [`completed_past_hidden_face`] cuts a box's growth back in these steps
 /// until it is clear of the neighbours' boxes, metres.
@@ -327,12 +335,17 @@ mod tests {
         assert!((completed.size - Vector3::new(0.1, 0.07, 0.01)).norm() < 1e-12, "{completed:?}");
         assert!((completed.center.x - completed.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {completed:?}");
         assert_eq!((completed.center.y, completed.center.z), (seen.center.y, seen.center.z));
-        // A neighbour standing 20 mm past the hidden face stops the growth there.
+        // A neighbour's box from 20 mm past the hidden face stops the growth there, less its slack.
         let neighbour = level_box(Point3::new(0.05, 0.0, TABLE_DEPTH_M - 0.05), Vector3::new(0.06, 0.1, 0.1));
         let stopped = completed_past_hidden_face(&seen, &shares, &[neighbour], 0.1, 0.085, 0.003).expect("one hidden face").0;
         let far_end = stopped.center.x + stopped.size.x / 2.0;
-        assert!(far_end <= 0.02 + 1e-9 && far_end > 0.02 - GROWTH_STEP_M, "{stopped:?}");
+        let stop = 0.02 + NEIGHBOUR_BOX_SLACK_M;
+        assert!(far_end <= stop + 1e-9 && far_end > stop - GROWTH_STEP_M, "{stopped:?}");
         assert!((stopped.center.x - stopped.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {stopped:?}");
+        // A neighbour's box reaching 2 mm into the growth's side (a round neighbour's corner) does not stop it.
+        let beside = level_box(Point3::new(0.01, 0.035 + 0.05 - 0.002, TABLE_DEPTH_M - 0.05), Vector3::new(0.02, 0.1, 0.1));
+        let past = completed_past_hidden_face(&seen, &shares, &[beside], 0.1, 0.085, 0.003).expect("one hidden face").0;
+        assert!((past.size.x - 0.1).abs() < 1e-12, "{past:?}");
         // A box already that long is kept.
         let long = level_box(seen.center, Vector3::new(0.12, 0.07, 0.01));
         assert_eq!(completed_past_hidden_face(&long, &shares, &[], 0.1, 0.085, 0.003), Some((long, BoxFace { axis: 0, sign: 1.0 })));
