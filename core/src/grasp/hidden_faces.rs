@@ -380,30 +380,37 @@ mod tests {
         assert_eq!(share_of(&shares, 0, -1.0), 0.0, "{shares:?}");
     }
 
+    /// [`hidden_face_shares`] of `bbox` in `depth`, under the camera looking straight down.
+    fn shares_seen(bbox: &OrientedBox3, depth: &DepthImage) -> Vec<(BoxFace, f64)> {
+        hidden_face_shares(bbox, depth, &camera(), &Vector3::z()).expect("stands on a face")
+    }
+
     /// The part of `phone()` seen left of x = 0: 70 x 70 mm.
     fn seen_half_phone() -> OrientedBox3 {
         level_box(Point3::new(-0.035, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.07, 0.07, 0.01))
     }
 
+    /// [`completed_from_seen_top`] of `top` and `rcv` as `depth` shows them, with a 100 mm hidden side,
+    /// the 85 mm stroke and 3 mm clearance.
+    fn completed_in(depth: &DepthImage, top: &OrientedBox3, rcv: &OrientedBox3, others: &[OrientedBox3]) -> Option<(OrientedBox3, Vector3<f64>)> {
+        completed_from_seen_top(Some((top, &shares_seen(top, depth))), rcv, &shares_seen(rcv, depth), others, 0.1, 0.085, 0.003)
+    }
+
     #[test]
     fn a_seen_top_with_one_hidden_face_grows_past_it_with_its_own_sides_not_rcvs() {
         let depth = depth_of(&[phone(), plate_over(0.0)]);
-        let top = seen_half_phone();
-        let top_shares = hidden_face_shares(&top, &depth, &camera(), &Vector3::z()).expect("stands on a face");
         // RCV's box stands 15 mm off the phone's seen long face at y = +35 mm and runs 20 mm under the plate.
         let rcv = level_box(Point3::new(-0.025, 0.0075, TABLE_DEPTH_M - 0.005), Vector3::new(0.09, 0.085, 0.01));
-        let rcv_shares = hidden_face_shares(&rcv, &depth, &camera(), &Vector3::z()).expect("stands on a face");
-        let (completed, outward) =
-            completed_from_seen_top(Some((&top, &top_shares)), &rcv, &rcv_shares, &[], 0.1, 0.085, 0.003).expect("one hidden face");
+        let (completed, outward) = completed_in(&depth, &seen_half_phone(), &rcv, &[]).expect("one hidden face");
         assert_eq!(outward, Vector3::x());
         // 100 mm from the seen end at x = -70 mm, and the seen top's 70 mm across, where the phone is.
         assert!((completed.size - Vector3::new(0.1, 0.07, 0.01)).norm() < 1e-12, "{completed:?}");
         assert!((completed.center - Point3::new(-0.02, 0.0, TABLE_DEPTH_M - 0.005)).norm() < 1e-12, "{completed:?}");
         // Without a seen top, RCV's box grows from its own seen end, as wide as it was.
-        let (from_rcv, _) = completed_from_seen_top(None, &rcv, &rcv_shares, &[], 0.1, 0.085, 0.003).expect("one hidden face");
+        let (from_rcv, _) = completed_from_seen_top(None, &rcv, &shares_seen(&rcv, &depth), &[], 0.1, 0.085, 0.003).expect("one hidden face");
         assert!((from_rcv.size - Vector3::new(0.1, 0.085, 0.01)).norm() < 1e-12, "{from_rcv:?}");
         // Neither box with one hidden face: nothing to grow.
-        let open = hidden_face_shares(&phone(), &depth_of(&[phone()]), &camera(), &Vector3::z()).expect("stands on a face");
+        let open = shares_seen(&phone(), &depth_of(&[phone()]));
         assert_eq!(completed_from_seen_top(Some((&phone(), &open)), &phone(), &open, &[], 0.1, 0.085, 0.003), None);
     }
 
@@ -414,13 +421,10 @@ mod tests {
         let strip = level_box(Point3::new(-0.1, 0.043, TABLE_DEPTH_M - 0.025), Vector3::new(0.2, 0.014, 0.01));
         let depth = depth_of(&[phone(), plate_over(0.0), strip]);
         let top = seen_half_phone();
-        let top_shares = hidden_face_shares(&top, &depth, &camera(), &Vector3::z()).expect("stands on a face");
-        assert_eq!(hidden_faces(&top_shares), vec![BoxFace { axis: 0, sign: 1.0 }, BoxFace { axis: 1, sign: 1.0 }], "{top_shares:?}");
+        assert_eq!(hidden_faces(&shares_seen(&top, &depth)), vec![BoxFace { axis: 0, sign: 1.0 }, BoxFace { axis: 1, sign: 1.0 }]);
         let rcv = level_box(Point3::new(-0.035, 0.0085, TABLE_DEPTH_M - 0.005), Vector3::new(0.07, 0.087, 0.01));
-        let rcv_shares = hidden_face_shares(&rcv, &depth, &camera(), &Vector3::z()).expect("stands on a face");
-        assert_eq!(hidden_faces(&rcv_shares), vec![BoxFace { axis: 0, sign: 1.0 }], "{rcv_shares:?}");
-        let (completed, outward) =
-            completed_from_seen_top(Some((&top, &top_shares)), &rcv, &rcv_shares, &[], 0.1, 0.085, 0.003).expect("one hidden face");
+        assert_eq!(hidden_faces(&shares_seen(&rcv, &depth)), vec![BoxFace { axis: 0, sign: 1.0 }]);
+        let (completed, outward) = completed_in(&depth, &top, &rcv, &[]).expect("one hidden face");
         assert_eq!(outward, Vector3::x());
         assert!((completed.size - Vector3::new(0.1, 0.07, 0.01)).norm() < 1e-12, "{completed:?}");
         assert!((completed.center.y).abs() < 1e-12, "across, the seen top's: {completed:?}");
@@ -429,21 +433,17 @@ mod tests {
     #[test]
     fn a_seen_top_is_grown_at_least_as_long_as_rcvs_box_where_a_neighbours_box_blocks_it() {
         let depth = depth_of(&[phone(), plate_over(0.0)]);
-        let top = seen_half_phone();
-        let top_shares = hidden_face_shares(&top, &depth, &camera(), &Vector3::z()).expect("stands on a face");
         let rcv = level_box(Point3::new(-0.025, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.09, 0.07, 0.01));
-        let rcv_shares = hidden_face_shares(&rcv, &depth, &camera(), &Vector3::z()).expect("stands on a face");
         // A neighbour's box reaching over the seen top's hidden face.
         let neighbour = level_box(Point3::new(0.03, 0.0, TABLE_DEPTH_M - 0.05), Vector3::new(0.06, 0.1, 0.1));
-        let (completed, _) =
-            completed_from_seen_top(Some((&top, &top_shares)), &rcv, &rcv_shares, &[neighbour], 0.1, 0.085, 0.003).expect("one hidden face");
+        let (completed, _) = completed_in(&depth, &seen_half_phone(), &rcv, &[neighbour]).expect("one hidden face");
         assert!((completed.size.x - 0.09).abs() < 1e-12, "RCV's 90 mm: {completed:?}");
         assert!((completed.center.x - completed.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {completed:?}");
     }
 
     #[test]
     fn the_face_facing_a_direction_is_the_nearest_within_45_degrees() {
-        let shares = hidden_face_shares(&phone(), &depth_of(&[phone()]), &camera(), &Vector3::z()).expect("stands on a face");
+        let shares = shares_seen(&phone(), &depth_of(&[phone()]));
         let turned = Vector3::new(1.0, 0.9, 0.0);
         assert_eq!(BoxFace::facing(&shares, &phone(), &turned), Some(BoxFace { axis: 0, sign: 1.0 }));
         assert_eq!(BoxFace::facing(&shares, &phone(), &-Vector3::y()), Some(BoxFace { axis: 1, sign: -1.0 }));
