@@ -160,9 +160,9 @@ pub fn completed_past_hidden_face(
 /// Where one face of the seen top is hidden, its other three are the
 /// object's own, and the seen top grows past that one
 /// ([`completed_past_hidden_face`]): RCV's box bounds the object from
-/// several views, and its faces can stand off the seen ones (a phone 76 mm
-/// wide half hidden behind a large box came 91 mm wide, its face on the seen
-/// side 15 mm out, seeds 6618 and 6682 of the occluded trials). Where the
+/// several views, and its faces can stand off the seen ones (a half-hidden
+/// phone 74 mm wide came 91 mm wide, seed 6618 of the occluded trials, and
+/// one 76 mm wide had its face on the seen side 15 mm out, 6682). Where the
 /// seen top has more than one face hidden (the occluder's silhouette runs
 /// on past a corner) but RCV's box only one, the seen top grows past that
 /// face where it shows it hidden too; otherwise RCV's box does. A seen top

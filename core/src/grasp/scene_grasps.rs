@@ -123,8 +123,8 @@ pub const THROUGH_HIDDEN_FACE_DEG: f64 = 60.0;
 
 /// Whether `grasp` comes in through the face whose outward normal is
 /// `outward` ([`THROUGH_HIDDEN_FACE_DEG`]). Past a face an occluder hides the
-/// object may go on: a remote 181 mm long, of which 50 mm showed, was boxed
-/// 100 mm long, and a grasp coming in level through the box's far end put
+/// object may go on: a half-hidden remote 181 mm long was boxed 100 mm long,
+/// and a grasp coming in nearly level through the box's far end put
 /// the palm through the remote (seed 6570 of the occluded trials); a small
 /// box's grasp closed on the far end of its box, where nothing was (6173).
 /// Such grasps are tried only where none from elsewhere is kept ([`object_grasps`]).
@@ -1265,10 +1265,10 @@ mod tests {
 
     #[test]
     fn a_grasp_comes_through_a_hidden_face_within_60_degrees_of_straight_in() {
-        // Approaching along -x, tilted from it by `degrees` towards -y (down in the camera frame is +y).
+        // Approaching along -x, tilted from it by `degrees` towards +y (down in the camera frame).
         let approaching = |degrees: f64| {
             let a = f64::to_radians(degrees);
-            Grasp::from_axes(&Vector3::new(-a.cos(), -a.sin(), 0.0), &Vector3::z(), Point3::origin(), 0.05, 0.02).expect("a grasp")
+            Grasp::from_axes(&Vector3::new(-a.cos(), a.sin(), 0.0), &Vector3::z(), Point3::origin(), 0.05, 0.02).expect("a grasp")
         };
         let outward = Vector3::x() * 2.0;
         assert!(comes_through_hidden_face(&approaching(0.0), &outward));
