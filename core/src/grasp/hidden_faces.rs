@@ -56,7 +56,7 @@ impl BoxFace {
     /// Of the faces in `shares` (level faces of `bbox`), the one whose outward
     /// normal is nearest `direction`; none where no face of them is within 45
     /// degrees of it.
-    pub fn facing(shares: &[(BoxFace, f64)], bbox: &OrientedBox3, direction: &Vector3<f64>) -> Option<BoxFace> {
+    fn facing(shares: &[(BoxFace, f64)], bbox: &OrientedBox3, direction: &Vector3<f64>) -> Option<BoxFace> {
         let along = |face: &BoxFace| face.outward(bbox).dot(direction) / direction.norm();
         shares.iter().map(|(face, _)| *face).filter(|face| along(face) > std::f64::consts::FRAC_1_SQRT_2).max_by(|a, b| along(a).total_cmp(&along(b)))
     }
@@ -149,8 +149,7 @@ pub fn completed_past_hidden_face(
 ) -> Option<(OrientedBox3, BoxFace)> {
     let hidden = hidden_faces(shares);
     let [face] = hidden.as_slice() else { return None };
-    let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
-    Some((grown_past_face(bbox, *face, other, others, at_least_m, stroke_m, clearance_m), *face))
+    Some((grown_past_face(bbox, shares, *face, others, at_least_m, stroke_m, clearance_m)?, *face))
 }
 
 /// A box the depth image shows partly hidden, completed past its hidden face
@@ -194,26 +193,25 @@ pub fn completed_from_seen_top(
     let (rcv_grown, rcv_face) = completed_past_hidden_face(rcv_box, rcv_shares, others, at_least_m, stroke_m, clearance_m)?;
     let outward = rcv_face.outward(rcv_box);
     let top_face = seen_top.and_then(|(top, shares)| {
-        let face = BoxFace::facing(shares, top, &outward)?;
-        let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
-        hidden_faces(shares)
-            .contains(&face)
-            .then(|| top_grown(top, face, grown_past_face(top, face, other, others, at_least_m, stroke_m, clearance_m)))
+        let face = BoxFace::facing(shares, top, &outward).filter(|face| hidden_faces(shares).contains(face))?;
+        Some(top_grown(top, face, grown_past_face(top, shares, face, others, at_least_m, stroke_m, clearance_m)?))
     });
     Some(top_face.unwrap_or((rcv_grown, outward)))
 }
 
 /// `bbox` grown out past `face` as [`completed_past_hidden_face`] grows it
-/// past its one hidden face; `other` is the box's other level axis.
-pub fn grown_past_face(
+/// past its one hidden face; `shares` are its level faces', from which the
+/// other level axis is read. None where they have no other axis.
+fn grown_past_face(
     bbox: &OrientedBox3,
+    shares: &[(BoxFace, f64)],
     face: BoxFace,
-    other: usize,
     others: &[OrientedBox3],
     at_least_m: f64,
     stroke_m: f64,
     clearance_m: f64,
-) -> OrientedBox3 {
+) -> Option<OrientedBox3> {
+    let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
     let length = if bbox.size[other] <= stroke_m { at_least_m } else { stroke_m - 2.0 * clearance_m };
     let outward = face.outward(bbox);
     let grown_face = bbox.center + outward * bbox.size[face.axis] / 2.0;
@@ -228,7 +226,7 @@ pub fn grown_past_face(
     while growth > 0.0 && others.iter().any(|o| intersection_volume(&slab(growth), o) > 0.0) {
         growth -= GROWTH_STEP_M;
     }
-    lengthened_past(bbox, face, bbox.size[face.axis] + growth)
+    Some(lengthened_past(bbox, face, bbox.size[face.axis] + growth))
 }
 
 /// `bbox` lengthened out past `face` to at least `length` across it, the

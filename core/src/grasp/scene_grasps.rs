@@ -610,23 +610,19 @@ pub fn object_grasps(
     let run = |candidates: Vec<Grasp>| {
         filter_and_score(objects, index, candidates, Some(frame.family), TargetShape::for_frame(&frame), context, config, reach)
     };
-    // A half-hidden box's grasps coming in through its hidden face only where none from elsewhere is kept.
-    if let Some(outward) = object.hidden_side {
-        let from_the_seen_side: Vec<Grasp> = candidates.iter().filter(|g| !comes_through_hidden_face(g, &outward)).copied().collect();
-        if from_the_seen_side.len() < candidates.len() {
-            if let Ok(found) = run(from_the_seen_side) {
-                return Ok(found);
-            }
-        }
-    }
-    // A long fruit's grasps closing along its length only where none across it is kept.
+    // A long fruit's grasps closing along its length, and a half-hidden box's coming in through its
+    // hidden face, only where none of the others is kept.
     let length = (frame.family == ShapeFamily::Sphere)
         .then(|| family_sphere::long_axis(&frame.half_extents, &frame.direction_in_object(&gravity).into_inner()))
         .flatten()
         .map(|axis| frame.scene_from_object.rotation * axis);
-    if let Some(length) = length {
-        let across: Vec<Grasp> = candidates.iter().filter(|g| g.closing().dot(&length).abs() < 0.5).copied().collect();
-        if let Ok(found) = run(across) {
+    let preferred = |g: &Grasp| {
+        length.is_none_or(|length| g.closing().dot(&length).abs() < 0.5)
+            && object.hidden_side.is_none_or(|outward| !comes_through_hidden_face(g, &outward))
+    };
+    let first: Vec<Grasp> = candidates.iter().filter(|g| preferred(g)).copied().collect();
+    if !first.is_empty() && first.len() < candidates.len() {
+        if let Ok(found) = run(first) {
             return Ok(found);
         }
     }

@@ -160,13 +160,14 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                     let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let fitted = refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others);
                     let shares_of = |b: &OrientedBox3| hidden_face_shares(b, &frame.depth_m, &frame.intrinsics, &context.gravity);
-                    let none_hidden = |b: &OrientedBox3| shares_of(b).is_some_and(|shares| hidden_faces(&shares).is_empty());
+                    let top_shares = (family == ShapeFamily::Box && top_hidden()).then(|| shares_of(&fitted));
                     // Where the occluder leaves every face of the seen top in view, the top is the footprint.
-                    let (refined, hidden_side) = if family == ShapeFamily::Box && top_hidden() && !none_hidden(&fitted) {
+                    let none_hidden = |shares: &Option<Vec<_>>| shares.as_ref().is_some_and(|shares| hidden_faces(shares).is_empty());
+                    let (refined, hidden_side) = if let Some(top_shares) = top_shares.filter(|shares| !none_hidden(shares)) {
                         // The seen top gives the yaw; RCV's box, turned to it, the sides where the seen top cannot.
                         let turned = turned_to_seen_footprint(&symmetric, &fitted, &context.gravity);
-                        let top_shares = (fitted != symmetric).then(|| shares_of(&fitted)).flatten();
-                        let seen_top = top_shares.as_deref().map(|shares| (&fitted, shares));
+                        // A footprint that could not be fitted leaves RCV's box as it was: no seen top.
+                        let seen_top = top_shares.as_deref().filter(|_| fitted != symmetric).map(|shares| (&fitted, shares));
                         let turned_shares = shares_of(&turned).unwrap_or_default();
                         match completed_from_seen_top(seen_top, &turned, &turned_shares, &others, HIDDEN_SIDE_AT_LEAST_M, XARM_GRIPPER.stroke_m, SEEN_FACE_CLEARANCE_M) {
                             Some((grown, outward)) => (grown, Some(outward)),
