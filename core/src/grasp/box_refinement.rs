@@ -105,6 +105,7 @@ use crate::oriented_box::OrientedBox3;
 use crate::shape_family::ShapeFamily;
 
 use super::family_curved::chord_angle;
+use super::family_sphere::LONG_FRUIT_RATIO;
 use super::footprint_rectangle::trimmed_min_area_rectangle;
 use super::gripper_collision::TablePlane;
 use super::value_range;
@@ -382,9 +383,20 @@ fn fit_upright(
         Band::Body | Band::LeaningBody => (BODY_BAND.0 * top, BODY_BAND.1 * top),
     };
     let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= lo && q.z <= hi).map(|q| (q.x, q.y)).collect();
-    let (cx, cy, radius) = fit_circle(&ring)?;
+    let reference = horizontal_half_extent(bbox, frame);
+    let start = table_coords(&bbox.center, frame, table);
+    let kasa = fit_circle(&ring);
+    let fruit = |circle| recentre_on_fruit_centre(&local, top, &ring, circle);
+    let fruit_from_kasa = kasa.filter(|_| band == Band::Middle).map(fruit).filter(|&(_, _, r)| plausible(r, reference, PLAUSIBLE_RATIO));
+    // A fruit whose band gives no plausible circle: the circle about its sphere's centre, taken only where its section comes out long.
+    let about_sphere = band == Band::Middle && fruit_from_kasa.is_none();
+    let (cx, cy, radius) = match (band, fruit_from_kasa) {
+        (Band::Middle, Some(circle)) => circle,
+        (Band::Middle, None) => fruit(circle_about_sphere_centre(&local, top, &ring, (start.x, start.y, reference))?),
+        _ => kasa?,
+    };
     let (cx, cy, radius) = match band {
-        Band::Middle => recentre_on_fruit_centre(&local, top, &ring, (cx, cy, radius)),
+        Band::Middle => (cx, cy, radius),
         Band::Body => recentre_on_top_face(&local, top, &ring, refine_circle_geometrically(&ring, (cx, cy, radius))),
         Band::LeaningBody => refine_circle_geometrically(&ring, (cx, cy, radius)),
         Band::Rim | Band::RingFace => {
@@ -397,7 +409,6 @@ fn fit_upright(
             }
         }
     };
-    let reference = horizontal_half_extent(bbox, frame);
     let ratio = match band {
         Band::Rim => RIM_PLAUSIBLE_RATIO,
         Band::RingFace | Band::Middle | Band::Body | Band::LeaningBody => PLAUSIBLE_RATIO,
@@ -410,7 +421,6 @@ fn fit_upright(
     if !fits {
         return None;
     }
-    let start = table_coords(&bbox.center, frame, table);
     if (cx - start.x).hypot(cy - start.y) > reference {
         return None;
     }
@@ -421,7 +431,8 @@ fn fit_upright(
             // No half axis reaches past the farthest point of the band: beyond the seen arcs the fit only extrapolates.
             let reach = centred.iter().map(|(x, y)| x.hypot(*y)).fold(0.0, f64::max);
             let (major, minor) = (major.min(reach), minor.min(reach));
-            if plausible(major, reference, ratio) && minor * MAX_FRUIT_ASPECT >= major {
+            let long_enough = !about_sphere || major > LONG_FRUIT_RATIO * minor;
+            if plausible(major, reference, ratio) && minor * MAX_FRUIT_ASPECT >= major && long_enough {
                 let m = frame.matrix();
                 let g = m.column(1).into_owned();
                 let e1 = m.column(0) * angle.cos() + m.column(2) * angle.sin();
@@ -430,7 +441,7 @@ fn fit_upright(
             }
         }
     }
-    Some(OrientedBox3 { center, size: Vector3::new(2.0 * radius, top, 2.0 * radius), rotation: *frame })
+    (!about_sphere).then_some(OrientedBox3 { center, size: Vector3::new(2.0 * radius, top, 2.0 * radius), rotation: *frame })
 }
 
 /// A fruit's section ellipse whose major half axis is more than this times
@@ -922,6 +933,29 @@ fn recentre_on_fruit_centre(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)
     let Some((ax, ay)) = apex.or_else(sphere) else { return circle };
     let r = percentile(ring.iter().map(|(x, y)| (x - ax).hypot(y - ay)).collect(), RECENTRED_RADIUS_PERCENTILE);
     (ax, ay, r)
+}
+
+/// The band's circle of a fruit about the centre of a sphere through its seen
+/// surface ([`sphere_centre`], started from `start`: the box's level centre
+/// and half extent), its radius [`RECENTRED_RADIUS_PERCENTILE`] of the band's
+/// distances from that centre; `None` where the sphere cannot be fitted.
+/// Taken where Kasa's circle through the band is implausible, and then only
+/// where the ellipse about that centre is long ([`LONG_FRUIT_RATIO`]): of a
+/// lemon half hidden behind a neighbour the band held 43-67 points on one
+/// short arc, and Kasa's circle came out 12-14 mm in radius for a fruit
+/// 28 mm wide, so the box stayed RCV's cube, its axes leaning, and the grasp
+/// from above closed along the lemon's length and slipped (seeds 6225 and
+/// 6577 of the occluded trials). Where the ellipse came out round or barely
+/// longer than wide (1.0-1.19 times, on four lemons 77-85 mm long) it said
+/// nothing of the length, its major axis was 8-29 mm short, and grasps from
+/// the fruit's end put the palm into it; RCV's cube held all four.
+fn circle_about_sphere_centre(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], start: (f64, f64, f64)) -> Option<(f64, f64, f64)> {
+    if ring.len() < MIN_FIT_POINTS / 3 {
+        return None;
+    }
+    let (sx, sy) = sphere_centre(local, top, start)?;
+    let r = percentile(ring.iter().map(|(x, y)| (x - sx).hypot(y - sy)).collect(), RECENTRED_RADIUS_PERCENTILE);
+    Some((sx, sy, r))
 }
 
 /// A fruit's points this high over the table, as a fraction of its height,
@@ -1616,6 +1650,37 @@ mod tests {
         let done = refine_box_with_points(&seen, ShapeFamily::Sphere, &points, &Vector3::y(), Some(&table()));
         assert!((done.size - Vector3::new(0.084, 0.05, 0.05)).abs().max() < 3e-3, "{:?}", done.size);
         assert!(done.rotation.matrix().column(0).dot(&long).abs() > 3f64.to_radians().cos());
+    }
+
+    #[test]
+    fn a_fruit_seen_on_one_short_arc_gets_its_centre_from_the_sphere_through_it() {
+        // A 35 mm ball resting on the table at (0.1, 0.2) in table coordinates, seen only within 40 degrees
+        // of one side (a neighbour hides the rest), every point 0.5 mm in or out along its radius.
+        let (centre, r) = (Vector3::new(0.1, 0.2, 0.035), 0.035);
+        let mut local = Vec::new();
+        for i in 0..40 {
+            let polar = std::f64::consts::PI * (0.02 + 0.96 * i as f64 / 39.0) / 2.0;
+            for j in 0..30 {
+                let azimuth = (-40.0 + 80.0 * j as f64 / 29.0).to_radians();
+                let noise = if (i + j) % 2 == 0 { 0.0005 } else { -0.0005 };
+                let direction = Vector3::new(polar.sin() * azimuth.cos(), polar.sin() * azimuth.sin(), polar.cos());
+                for side in [1.0, -1.0] {
+                    // The upper half and the lower half's seen band.
+                    let d = Vector3::new(direction.x, direction.y, side * direction.z);
+                    local.push(centre + d * (r + noise));
+                }
+            }
+        }
+        let top = 0.07;
+        let half = MIDDLE_BAND_FRACTION * top;
+        let ring: Vec<(f64, f64)> = local.iter().filter(|q| (q.z - top / 2.0).abs() <= half).map(|q| (q.x, q.y)).collect();
+        assert!(ring.len() >= MIN_FIT_POINTS / 3);
+        // Started 13 mm off, as RCV's box of such a fruit was.
+        let (x, y, radius) = circle_about_sphere_centre(&local, top, &ring, (0.11, 0.192, 0.04)).expect("a sphere");
+        assert!((x - 0.1).hypot(y - 0.2) < 1e-3, "centre ({x}, {y})");
+        assert!((radius - r).abs() < 1.5e-3, "radius {radius}");
+        // Too few points in the band give none.
+        assert_eq!(circle_about_sphere_centre(&local, top, &ring[..MIN_FIT_POINTS / 3 - 1], (0.11, 0.192, 0.04)), None);
     }
 
     #[test]

@@ -221,7 +221,42 @@ impl TargetShape {
             ShapeFamily::Curved | ShapeFamily::Container | ShapeFamily::Ring => TargetShape::None,
         }
     }
+
+    /// How deep past its grasp point T `grasp`'s fingertips must go for flat
+    /// pads closing along its closing direction to meet this round shape
+    /// within `max_contact_angle` (radians) of that direction, metres
+    /// **(decision, beyond the thesis)**. Pads whose tips stop short of a
+    /// ball's centre, or of a cylinder's axis across it, first touch it at
+    /// their tips, where its surface faces them at asin(offset / r) for tips
+    /// `offset` short: the tips must come within r sin(angle) of it. `None`
+    /// for a cuboid or no shape (flat faces meet the pads flush at any
+    /// depth), and for a cylinder approached more along its axis than across
+    /// it (the pads close on its straight side).
+    pub fn least_depth_within_contact_angle(&self, grasp: &Grasp, max_contact_angle: f64) -> Option<f64> {
+        let approach = grasp.approach();
+        let allowed = max_contact_angle.sin();
+        match *self {
+            TargetShape::Ball { center, radius } => Some((center - grasp.translation).dot(&approach) - radius * allowed),
+            TargetShape::Cylinder { pose, radius, .. } => {
+                let axis = pose.rotation * Vector3::y();
+                let across = approach - axis * approach.dot(&axis);
+                let n = across.norm();
+                if n < MIN_ACROSS_AXIS_FOR_CONTACT_DEPTH {
+                    return None;
+                }
+                // Depth along the approach at which its line comes nearest the axis, and the tips' allowance there.
+                let to_axis = (Point3::from(pose.translation.vector) - grasp.translation).dot(&across) / (n * n);
+                Some(to_axis - radius * allowed / n)
+            }
+            TargetShape::Cuboid { .. } | TargetShape::None => None,
+        }
+    }
 }
+
+/// A cylinder's grasp whose approach has less than this share across the
+/// axis (more than 60 degrees from square to it) closes on the straight side
+/// ([`TargetShape::least_depth_within_contact_angle`]).
+pub const MIN_ACROSS_AXIS_FOR_CONTACT_DEPTH: f64 = 0.5;
 
 #[derive(Debug, Clone)]
 enum Primitive {
@@ -560,7 +595,62 @@ fn cuboid_obstacle(obstacle: Obstacle, pose: &Isometry3<f64>, half: &Vector3<f64
 #[cfg(test)]
 mod tests {
     use super::*;
-    use nalgebra::Rotation3;
+    use nalgebra::{Rotation3, UnitQuaternion};
+    use std::f64::consts::FRAC_PI_2;
+
+    /// The atan(0.5) friction cone of rubber pads.
+    fn cone() -> f64 {
+        0.5f64.atan()
+    }
+
+    #[test]
+    fn pads_must_reach_within_r_sin_of_the_cone_of_a_balls_centre() {
+        // A 3 cm ball at the origin, grasped from straight above (y down) at its top, closing along x.
+        let ball = TargetShape::Ball { center: Point3::origin(), radius: 0.03 };
+        let g = Grasp::from_axes(&Vector3::y(), &Vector3::x(), Point3::new(0.0, -0.03, 0.0), 0.06, 0.034).expect("valid");
+        let least = ball.least_depth_within_contact_angle(&g, cone()).expect("a ball has one");
+        // sin(atan 0.5) = 1 / sqrt(5): 30 mm - 13.42 mm.
+        assert!((least - (0.03 - 0.03 / 5f64.sqrt())).abs() < 1e-12, "{least}");
+        // Second method: tips at that depth are h above the centre; a pad stopping there first touches
+        // the ball at its tips, where the outward normal's share along the closing is sqrt(r^2 - h^2) / r.
+        let h = 0.03 - least;
+        let facing = ((0.03f64 * 0.03 - h * h).sqrt() / 0.03).acos();
+        assert!((facing - cone()).abs() < 1e-9, "{}", facing.to_degrees());
+        // A grasp point 5 mm nearer the centre needs 5 mm less.
+        let nearer = Grasp { translation: Point3::new(0.0, -0.025, 0.0), ..g };
+        assert!((ball.least_depth_within_contact_angle(&nearer, cone()).expect("some") - (least - 0.005)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn pads_must_reach_across_a_cylinders_axis_only_where_they_come_in_across_it() {
+        // A bottle lying along x (its frame's y turned onto x), 33 mm in radius, its axis through the origin.
+        let lying = Isometry3::from_parts(Vector3::zeros().into(), UnitQuaternion::from_axis_angle(&Vector3::z_axis(), -FRAC_PI_2));
+        assert!((lying.rotation * Vector3::y() - Vector3::x()).norm() < 1e-12);
+        let bottle = TargetShape::Cylinder { pose: lying, half_height: 0.11, radius: 0.033 };
+        let allowance = 0.033 / 5f64.sqrt();
+        // From straight above its flank, anywhere along it: as for a ball.
+        let above = Grasp::from_axes(&Vector3::y(), &Vector3::z(), Point3::new(0.04, -0.033, 0.0), 0.066, 0.034).expect("valid");
+        let least = bottle.least_depth_within_contact_angle(&above, cone()).expect("across the axis");
+        assert!((least - (0.033 - allowance)).abs() < 1e-12, "{least}");
+        // Leaning 30 degrees along the axis, aimed at it: the approach meets the axis 33 / cos 30 mm in,
+        // and the tips' allowance grows by the same factor.
+        let lean = 30f64.to_radians();
+        let approach = Vector3::new(lean.sin(), lean.cos(), 0.0);
+        let to_axis = 0.033 / lean.cos();
+        let leaning = Grasp::from_axes(&approach, &Vector3::z(), Point3::from(-approach * to_axis), 0.066, 0.034).expect("valid");
+        let least = bottle.least_depth_within_contact_angle(&leaning, cone()).expect("across the axis");
+        assert!((least - (to_axis - allowance / lean.cos())).abs() < 1e-12, "{least}");
+        // Second method: the tips at that depth are r sin(cone) from the axis, measured across it.
+        let tips = leaning.translation + approach * least;
+        assert!(((tips.y * tips.y + tips.z * tips.z).sqrt() - allowance).abs() < 1e-12);
+        // Along the axis (more than 60 degrees from square to it) the pads close on the straight side; a cuboid's faces meet them flush.
+        let steep = Vector3::new(70f64.to_radians().sin(), 70f64.to_radians().cos(), 0.0);
+        let along = Grasp::from_axes(&steep, &Vector3::z(), Point3::new(-0.11, -0.01, 0.0), 0.066, 0.034).expect("valid");
+        assert_eq!(bottle.least_depth_within_contact_angle(&along, cone()), None);
+        let cuboid = TargetShape::Cuboid { pose: Isometry3::identity(), half_extents: Vector3::repeat(0.03) };
+        assert_eq!(cuboid.least_depth_within_contact_angle(&above, cone()), None);
+        assert_eq!(TargetShape::None.least_depth_within_contact_angle(&above, cone()), None);
+    }
 
     fn down() -> Unit<Vector3<f64>> {
         Vector3::y_axis()

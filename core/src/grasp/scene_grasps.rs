@@ -710,8 +710,13 @@ pub(crate) fn filter_and_score(
         grasp.score = stability(&grasp, &object.bbox, config.stability_alpha) * object.score;
         grasp
     };
+    // A round target's grasp is not shortened past the depth its pads need to hold within the friction cone.
+    let least_depth = |grasp: &Grasp| target.least_depth_within_contact_angle(grasp, PAD_FRICTION_COEFFICIENT.atan());
     let fitted_to_table = |grasp: Grasp| match &table {
-        Some(table) => fit_depth_to_table(&grasp, table, &config.collision),
+        Some(table) => {
+            let fitted = fit_depth_to_table(&grasp, table, &config.collision);
+            if fitted.depth < grasp.depth && least_depth(&grasp).is_some_and(|least| fitted.depth < least) { grasp } else { fitted }
+        }
         None => grasp,
     };
     // A box or a curved fruit partly hidden has sides the camera did not see whole: its fingers open to the stroke where that is clear.
@@ -753,7 +758,10 @@ pub(crate) fn filter_and_score(
         let passes = |g: &Grasp| config.filters.check(g, &object.bbox, others.iter().copied(), &gravity).is_ok() && world.check(g).is_ok();
         let shallower: Vec<Grasp> = hit_a_neighbour
             .iter()
-            .filter_map(|g| SHALLOWER_DEPTH_FRACTIONS.iter().map(|k| Grasp { depth: g.depth * k, ..*g }).find(|g| passes(g)))
+            .filter_map(|g| {
+                let deep_enough = |shallower: &Grasp| least_depth(g).is_none_or(|least| shallower.depth >= least);
+                SHALLOWER_DEPTH_FRACTIONS.iter().map(|k| Grasp { depth: g.depth * k, ..*g }).find(|g| deep_enough(g) && passes(g))
+            })
             .map(score)
             .collect();
         // Counted once, as colliding.
@@ -928,6 +936,19 @@ pub const TRIM_CLEARANCE_M: f64 = 0.001;
 
 /// Least height of the gripper above the table at the grasp, metres.
 pub const TABLE_CLEARANCE_M: f64 = 0.002;
+/// The pads' Coulomb friction coefficient the planner assumes **(decision)**:
+/// rubber on card, plastic and fruit skin, the friction cone's half angle
+/// atan(0.5) = 26.6 degrees (the point-level baseline's
+/// [`super::antipodal_baseline::AntipodalConfig::friction_coefficient`]). A
+/// grasp fitted to the table is not shortened so far that its pads would
+/// meet a round target outside that cone
+/// ([`TargetShape::least_depth_within_contact_angle`]): a water bottle lying
+/// down, grasped from above its flank at 34 degrees, had its depth cut from
+/// 34 to 18 mm to keep the lower finger off the table; the pads met the
+/// bottle 16 mm off its axis, and it slipped at 34 degrees (seed 6410 of the
+/// occluded trials).
+pub const PAD_FRICTION_COEFFICIENT: f64 = 0.5;
+
 /// A grasp keeps at least this fraction of its depth when it is fitted to the table.
 pub const MIN_DEPTH_FRACTION: f64 = 0.5;
 
@@ -1672,6 +1693,36 @@ mod tests {
         // The message says what is wrong.
         let message = NoFeasibleGrasp { object: Some(0), class: "grapefruit".into(), reason: too_wide }.to_string();
         assert!(message.contains("too wide") && message.contains("grapefruit"), "{message}");
+    }
+
+    #[test]
+    fn a_lying_bottles_grasps_are_not_shortened_past_the_depth_its_pads_need() {
+        // A water bottle lying along x on the table, 66 mm across: grasps from above its flank keep the lower
+        // finger off the table by stopping short, but not so short that the pads meet the flank outside the cone.
+        let lying = resting("water_bottle", 0.0, Vector3::new(0.22, 0.066, 0.066));
+        let objects = vec![lying.clone()];
+        let config = GoalGraspConfig { max_grasps: None, ..GoalGraspConfig::default() };
+        let context = context();
+        let gravity = validate_gravity(&context.gravity).expect("valid");
+        let (frame, candidates) = generate_candidates(&lying, &gravity, context.table.as_ref(), None, &config).expect("candidates");
+        let bottle = TargetShape::for_frame(&frame);
+        let cone = PAD_FRICTION_COEFFICIENT.atan();
+        let table = context.table.expect("a table");
+        // The table would cut some candidates past that depth.
+        let too_short = candidates
+            .iter()
+            .filter(|g| {
+                let fitted = fit_depth_to_table(g, &table, &config.collision);
+                bottle.least_depth_within_contact_angle(g, cone).is_some_and(|least| fitted.depth < least.min(g.depth))
+            })
+            .count();
+        assert!(too_short > 0, "no candidate the table cuts too short");
+        let found = object_grasps(&objects, 0, &context, &config, &AnyPoseReachable).expect("grasps");
+        assert!(found.grasps.iter().any(|g| g.depth < config.collision.gripper.max_grasp_depth_m - 0.006 - 1e-9), "some are shortened");
+        for g in &found.grasps {
+            let least = bottle.least_depth_within_contact_angle(g, cone);
+            assert!(least.is_none_or(|least| g.depth >= least - 1e-12), "depth {} under {least:?}", g.depth);
+        }
     }
 
     #[test]
