@@ -31,7 +31,11 @@
 //!   fitted to the band (the known centre makes the seen half as good as the
 //!   whole), its half axes no longer than the band's farthest point from
 //!   it and at most [`MAX_FRUIT_ASPECT`] apart, and its axes become the
-//!   box's horizontal axes and edges.
+//!   box's horizontal axes and edges. Where the band's circle is not
+//!   plausible even so (a half-hidden fruit's band on one short arc), the
+//!   circle about the centre of a sphere through the seen surface stands in
+//!   for it, and the box is taken only where its ellipse comes out long
+//!   (`circle_about_sphere_centre`).
 //! - **Container** (bowl, cup, mug): the points from [`RIM_BAND_BELOW_M`]
 //!   under the rim's height to [`RIM_BAND_M`] over it. A mug's handle sits
 //!   lower than its rim and is left out by the band. The first circle is

@@ -137,7 +137,8 @@ pub const DEFAULT_NEAR_NEIGHBOUR_OPENING_MARGIN_M: f64 = 0.01;
 
 /// The depths, as fractions of a grasp's own, at which a grasp that hit
 /// another object's box is retried ([`GoalGraspConfig::shallower_near_neighbours`]),
-/// deepest first; no less than [`MIN_DEPTH_FRACTION`], as for the table.
+/// deepest first; no less than [`MIN_DEPTH_FRACTION`], as for the table, nor,
+/// on a round target, than its pads need ([`PAD_FRICTION_COEFFICIENT`]).
 pub const SHALLOWER_DEPTH_FRACTIONS: [f64; 5] = [0.9, 0.8, 0.7, 0.6, MIN_DEPTH_FRACTION];
 
 /// Default IoU at or above which a detection is the same object as a cached one.
@@ -958,7 +959,9 @@ pub const MIN_DEPTH_FRACTION: f64 = 0.5;
 /// thin object (a pen, a lying screwdriver) reaches past the axis only as far
 /// as the table lets it, instead of being rejected. Grasps that would keep
 /// less than [`MIN_DEPTH_FRACTION`] of their depth, or whose approach does
-/// not descend, are returned unchanged (the collision check decides).
+/// not descend, are returned unchanged (the collision check decides). The
+/// planner also keeps a round target's grasp at its own depth where the fit
+/// would leave its pads outside the friction cone ([`PAD_FRICTION_COEFFICIENT`]).
 pub fn fit_depth_to_table(grasp: &Grasp, table: &TablePlane, collision: &CollisionConfig) -> Grasp {
     let gripper = &collision.gripper;
     let descent = -grasp.approach().dot(&table.up);
