@@ -950,9 +950,10 @@ fn recentre_on_fruit_centre(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)
 /// 28 mm wide, so the box stayed RCV's cube, its axes leaning, and the grasp
 /// from above closed along the lemon's length and slipped (seeds 6225 and
 /// 6577 of the occluded trials). Where the ellipse came out round or barely
-/// longer than wide (1.0-1.19 times, on four lemons 77-85 mm long) it said
-/// nothing of the length, its major axis was 8-29 mm short, and grasps from
-/// the fruit's end put the palm into it; RCV's cube held all four.
+/// longer than wide (1.0-1.19 times, on four lemons 78-85 mm long) it said
+/// little of the length: two were boxed 16 and 22 mm short, and grasps from
+/// their ends put the palm into them; on the two boxed round, the grasp
+/// closed where chance put it. RCV's cube held all four.
 fn circle_about_sphere_centre(local: &[Vector3<f64>], top: f64, ring: &[(f64, f64)], start: (f64, f64, f64)) -> Option<(f64, f64, f64)> {
     if ring.len() < MIN_FIT_POINTS / 3 {
         return None;
