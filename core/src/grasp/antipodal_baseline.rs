@@ -30,7 +30,8 @@ use super::filters::Reachability;
 use super::frame_alignment::validate_box;
 use super::gripper_collision::TargetShape;
 use super::scene_grasps::{
-    GoalGraspConfig, InfeasibleReason, NoFeasibleGrasp, ObjectGrasps, SceneContext, SceneObject, filter_and_score,
+    GoalGraspConfig, InfeasibleReason, NoFeasibleGrasp, ObjectGrasps, PAD_FRICTION_COEFFICIENT, SceneContext, SceneObject,
+    filter_and_score,
 };
 use super::{Grasp, turn_angles};
 
@@ -55,11 +56,12 @@ pub struct AntipodalConfig {
 }
 
 impl Default for AntipodalConfig {
-    /// mu = 0.5 (the simulator's default), 60 seeds x 8 approaches (at most
-    /// 480 candidates, like GoalGrasp's budget), 2 cm depth (half the fingers).
+    /// mu = [`PAD_FRICTION_COEFFICIENT`] (0.5, the simulator's default, as
+    /// GoalGrasp's planner assumes), 60 seeds x 8 approaches (at most 480
+    /// candidates, like GoalGrasp's budget), 2 cm depth (half the fingers).
     fn default() -> Self {
         AntipodalConfig {
-            friction_coefficient: 0.5,
+            friction_coefficient: PAD_FRICTION_COEFFICIENT,
             seed_points: 60,
             approach_samples: 8,
             depth_m: 0.02,

@@ -390,27 +390,28 @@ fn fit_upright(
     let reference = horizontal_half_extent(bbox, frame);
     let start = table_coords(&bbox.center, frame, table);
     let kasa = fit_circle(&ring);
-    let fruit = |circle| recentre_on_fruit_centre(&local, top, &ring, circle);
-    let fruit_from_kasa = kasa.filter(|_| band == Band::Middle).map(fruit).filter(|&(_, _, r)| plausible(r, reference, PLAUSIBLE_RATIO));
-    // A fruit whose band gives no plausible circle: the circle about its sphere's centre, taken only where its section comes out long.
-    let about_sphere = band == Band::Middle && fruit_from_kasa.is_none();
-    let (cx, cy, radius) = match (band, fruit_from_kasa) {
-        (Band::Middle, Some(circle)) => circle,
-        (Band::Middle, None) => fruit(circle_about_sphere_centre(&local, top, &ring, (start.x, start.y, reference))?),
-        _ => kasa?,
-    };
-    let (cx, cy, radius) = match band {
-        Band::Middle => (cx, cy, radius),
-        Band::Body => recentre_on_top_face(&local, top, &ring, refine_circle_geometrically(&ring, (cx, cy, radius))),
-        Band::LeaningBody => refine_circle_geometrically(&ring, (cx, cy, radius)),
+    // `about_sphere`: a fruit whose band gives no plausible circle, recentred or not, takes the circle about its
+    // sphere's centre, and only where its section comes out long.
+    let ((cx, cy, radius), about_sphere) = match band {
+        Band::Middle => {
+            let fruit = |circle| recentre_on_fruit_centre(&local, top, &ring, circle);
+            match kasa.map(fruit).filter(|&(_, _, r)| plausible(r, reference, PLAUSIBLE_RATIO)) {
+                Some(circle) => (circle, false),
+                None => (fruit(circle_about_sphere_centre(&local, top, &ring, (start.x, start.y, reference))?), true),
+            }
+        }
+        Band::Body => (recentre_on_top_face(&local, top, &ring, refine_circle_geometrically(&ring, kasa?)), false),
+        Band::LeaningBody => (refine_circle_geometrically(&ring, kasa?), false),
         Band::Rim | Band::RingFace => {
+            let (cx, cy, radius) = kasa?;
             let camera = table_coords(&Point3::origin(), frame, table);
             let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y));
-            match (band, edges) {
+            let circle = match (band, edges) {
                 (Band::RingFace, Some(e)) => (e.cx, e.cy, e.outer),
                 (_, Some(e)) => (e.cx, e.cy, (e.inner + e.outer) / 2.0),
                 (_, None) => (cx, cy, radius),
-            }
+            };
+            (circle, false)
         }
     };
     let ratio = match band {

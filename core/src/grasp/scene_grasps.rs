@@ -760,7 +760,8 @@ pub(crate) fn filter_and_score(
         let shallower: Vec<Grasp> = hit_a_neighbour
             .iter()
             .filter_map(|g| {
-                let deep_enough = |shallower: &Grasp| least_depth(g).is_none_or(|least| shallower.depth >= least);
+                let least = least_depth(g);
+                let deep_enough = |shallower: &Grasp| least.is_none_or(|least| shallower.depth >= least);
                 SHALLOWER_DEPTH_FRACTIONS.iter().map(|k| Grasp { depth: g.depth * k, ..*g }).find(|g| deep_enough(g) && passes(g))
             })
             .map(score)
@@ -939,7 +940,7 @@ pub const TRIM_CLEARANCE_M: f64 = 0.001;
 pub const TABLE_CLEARANCE_M: f64 = 0.002;
 /// The pads' Coulomb friction coefficient the planner assumes **(decision)**:
 /// rubber on card, plastic and fruit skin, the friction cone's half angle
-/// atan(0.5) = 26.6 degrees (the point-level baseline's
+/// atan(0.5) = 26.6 degrees (also the point-level baseline's default
 /// [`super::antipodal_baseline::AntipodalConfig::friction_coefficient`]). A
 /// grasp fitted to the table is not shortened so far that its pads would
 /// meet a round target outside that cone
@@ -1703,7 +1704,6 @@ mod tests {
         // A water bottle lying along x on the table, 66 mm across: grasps from above its flank keep the lower
         // finger off the table by stopping short, but not so short that the pads meet the flank outside the cone.
         let lying = resting("water_bottle", 0.0, Vector3::new(0.22, 0.066, 0.066));
-        let objects = vec![lying.clone()];
         let config = GoalGraspConfig { max_grasps: None, ..GoalGraspConfig::default() };
         let context = context();
         let gravity = validate_gravity(&context.gravity).expect("valid");
@@ -1720,7 +1720,7 @@ mod tests {
             })
             .count();
         assert!(too_short > 0, "no candidate the table cuts too short");
-        let found = object_grasps(&objects, 0, &context, &config, &AnyPoseReachable).expect("grasps");
+        let found = object_grasps(std::slice::from_ref(&lying), 0, &context, &config, &AnyPoseReachable).expect("grasps");
         assert!(found.grasps.iter().any(|g| g.depth < config.collision.gripper.max_grasp_depth_m - 0.006 - 1e-9), "some are shortened");
         for g in &found.grasps {
             let least = bottle.least_depth_within_contact_angle(g, cone);
