@@ -51,7 +51,9 @@
 //! ([`GoalGraspConfig::neighbour_clearance_m`]): a neighbour's box from one
 //! view can stop short of it. Grasps whose width leaves the fingers less than
 //! [`MIN_STROKE_ROOM_M`] of their stroke come after all the others: they
-//! cannot open their full margin wider than the box. A long fruit's grasps closing along its length
+//! cannot open their full margin wider than the box. A pen's grasps whose
+//! fingertips stop short of its shaft's axis come after those reaching it
+//! ([`stops_short_of_thin_shaft_axis`]). A long fruit's grasps closing along its length
 //! are kept only where none across it is ([`family_sphere::LONG_FRUIT_RATIO`]), and a half-hidden
 //! box's grasps coming in through its hidden face only where none from elsewhere is
 //! ([`comes_through_hidden_face`]).
@@ -747,7 +749,15 @@ pub(crate) fn filter_and_score(
         }
     }
 
-    let mut grasps = reachable_best_first(feasible, world.as_ref(), context, config, reach, &mut counts);
+    // A thin shaft's grasps whose pads stop short of its axis are tried after those reaching it.
+    let (reaching, short): (Vec<Grasp>, Vec<Grasp>) =
+        feasible.into_iter().partition(|g| !stops_short_of_thin_shaft_axis(g, family, &target));
+    let mut grasps = reachable_best_first(reaching, world.as_ref(), context, config, reach, &mut counts);
+    let room = config.max_grasps.map(|limit| limit.saturating_sub(grasps.len()));
+    if !short.is_empty() && room != Some(0) {
+        let rest = GoalGraspConfig { max_grasps: room, ..*config };
+        grasps.extend(reachable_best_first(short, world.as_ref(), context, &rest, reach, &mut counts));
+    }
     // The fallback needs the real gripper geometry to stand in for Eq. 6.4.
     if let Some(world) = world.as_ref().filter(|_| grasps.is_empty() && fallback_possible) {
         let cleared: Vec<Grasp> = too_close.into_iter().filter(|g| world.check(g).is_ok()).map(score).collect();
@@ -775,6 +785,30 @@ pub(crate) fn filter_and_score(
         return Err(fail(InfeasibleReason::AllRejected { counts: Box::new(counts) }));
     }
     Ok(ObjectGrasps { object: index, class: object.class.clone(), family, grasps, counts })
+}
+
+/// A tool whose box gives its shaft a radius under this is a thin shaft for
+/// [`stops_short_of_thin_shaft_axis`], metres: a pen (4-6 mm), not a
+/// screwdriver's handle (15-18 mm).
+pub const THIN_SHAFT_MAX_RADIUS_M: f64 = 0.01;
+
+/// Whether `grasp`'s fingertips stop short of the axis of a thin shaft
+/// (a tool of `family` whose `target` cylinder is under
+/// [`THIN_SHAFT_MAX_RADIUS_M`] in radius) **(decision, beyond the thesis)**.
+/// Such grasps are tried after those reaching the axis. Pads stopping
+/// short meet the shaft above its widest, and on a shaft a centimetre thick
+/// RCV's box is off by a good share of the radius: the pinch leaning 10
+/// degrees about a pen's shaft, fitted to the table at 5.7 mm for a 6.5 mm
+/// radius, met the pen 20 degrees up its flank and slipped, where the
+/// pinches leaning 5 degrees and none, reaching past the axis, held (seeds
+/// 6064, 6404 and 6501 of the occluded trials, 8331 of the held-out ones).
+/// On a screwdriver's handle the same shortfall is a small share of the
+/// radius (6230 held so).
+pub fn stops_short_of_thin_shaft_axis(grasp: &Grasp, family: Option<ShapeFamily>, target: &TargetShape) -> bool {
+    let TargetShape::Cylinder { radius, .. } = *target else { return false };
+    family == Some(ShapeFamily::Tool)
+        && radius < THIN_SHAFT_MAX_RADIUS_M
+        && target.least_depth_within_contact_angle(grasp, 0.0).is_some_and(|axis| grasp.depth < axis)
 }
 
 /// Scores closer than this count as equal when grasps are sorted
@@ -1726,6 +1760,45 @@ mod tests {
             let least = bottle.least_depth_within_contact_angle(g, cone);
             assert!(least.is_none_or(|least| g.depth >= least - 1e-12), "depth {} under {least:?}", g.depth);
         }
+    }
+
+    #[test]
+    fn a_pinch_stops_short_of_a_thin_shafts_axis_when_its_tips_do_not_reach_it() {
+        // A shaft along z through the origin; a pinch straight down (+y) onto its top at y = -r, closing along x:
+        // its tips reach the axis at depth r.
+        let along_z = Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2);
+        assert!((along_z.rotation * Vector3::y() - Vector3::z()).norm() < 1e-12);
+        let shaft = |radius: f64| TargetShape::Cylinder { pose: along_z, half_height: 0.07, radius };
+        let pinch = |radius: f64, depth: f64| {
+            Grasp::from_axes(&Vector3::y(), &Vector3::x(), Point3::new(0.0, -radius, 0.0), 2.0 * radius, depth).expect("axes")
+        };
+        let tool = Some(ShapeFamily::Tool);
+        // A pen 12 mm thick: 5.4 mm deep stops 0.6 mm short, 6.6 mm reaches past the axis.
+        assert!(stops_short_of_thin_shaft_axis(&pinch(0.006, 0.0054), tool, &shaft(0.006)));
+        assert!(!stops_short_of_thin_shaft_axis(&pinch(0.006, 0.0066), tool, &shaft(0.006)));
+        // A screwdriver's handle is not a thin shaft, and only tools have shafts.
+        assert!(!stops_short_of_thin_shaft_axis(&pinch(0.017, 0.016), tool, &shaft(0.017)));
+        assert!(!stops_short_of_thin_shaft_axis(&pinch(0.006, 0.0054), Some(ShapeFamily::Cylinder), &shaft(0.006)));
+    }
+
+    #[test]
+    fn a_lying_pens_grasps_reaching_its_axis_come_before_those_stopping_short() {
+        // Opened 3 cm wider than the pen, the pinches leaning most about its shaft lower a finger that the
+        // table fit takes off their depth, and their tips stop above the axis.
+        let pen = resting("pen", 0.0, Vector3::new(0.14, 0.013, 0.013));
+        let mut config = GoalGraspConfig { max_grasps: None, ..GoalGraspConfig::default() };
+        config.collision.opening_margin_m = 0.03;
+        let context = context();
+        let gravity = validate_gravity(&context.gravity).expect("valid");
+        let (frame, _) = generate_candidates(&pen, &gravity, context.table.as_ref(), None, &config).expect("candidates");
+        let shaft = TargetShape::for_frame(&frame);
+        let found = object_grasps(std::slice::from_ref(&pen), 0, &context, &config, &AnyPoseReachable).expect("grasps");
+        let short: Vec<bool> = found.grasps.iter().map(|g| stops_short_of_thin_shaft_axis(g, found.family, &shaft)).collect();
+        let first_short = short.iter().position(|s| *s).expect("some grasps stop short of the axis");
+        assert!(first_short > 0 && short[first_short..].iter().all(|s| *s), "{short:?}");
+        // By score alone some of them would have come earlier.
+        let best_short = found.grasps[first_short..].iter().map(|g| g.score).fold(f64::NEG_INFINITY, f64::max);
+        assert!(found.grasps[..first_short].iter().any(|g| g.score < best_short));
     }
 
     #[test]
