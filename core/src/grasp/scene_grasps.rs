@@ -750,19 +750,13 @@ pub(crate) fn filter_and_score(
     }
 
     // A thin shaft's grasps whose pads stop short of its axis are tried after those reaching it.
-    let (reaching, short): (Vec<Grasp>, Vec<Grasp>) =
-        feasible.into_iter().partition(|g| !stops_short_of_thin_shaft_axis(g, family, &target));
-    let mut grasps = reachable_best_first(reaching, world.as_ref(), context, config, reach, &mut counts);
-    let room = config.max_grasps.map(|limit| limit.saturating_sub(grasps.len()));
-    if !short.is_empty() && room != Some(0) {
-        let rest = GoalGraspConfig { max_grasps: room, ..*config };
-        grasps.extend(reachable_best_first(short, world.as_ref(), context, &rest, reach, &mut counts));
-    }
+    let short_of_axis = |g: &Grasp| stops_short_of_thin_shaft_axis(g, family, &target);
+    let mut grasps = reachable_best_first(feasible, &short_of_axis, world.as_ref(), context, config, reach, &mut counts);
     // The fallback needs the real gripper geometry to stand in for Eq. 6.4.
     if let Some(world) = world.as_ref().filter(|_| grasps.is_empty() && fallback_possible) {
         let cleared: Vec<Grasp> = too_close.into_iter().filter(|g| world.check(g).is_ok()).map(score).collect();
         // Counted once, as too close: their reachability does not add to `unreachable`.
-        grasps = reachable_best_first(cleared, Some(world), context, config, reach, &mut RejectionCounts::default());
+        grasps = reachable_best_first(cleared, &|_| false, Some(world), context, config, reach, &mut RejectionCounts::default());
         counts.kept_near_neighbour = grasps.len();
     }
     if let Some(world) = world.as_ref().filter(|_| grasps.is_empty()) {
@@ -777,7 +771,7 @@ pub(crate) fn filter_and_score(
             .map(score)
             .collect();
         // Counted once, as colliding.
-        grasps = reachable_best_first(shallower, Some(world), context, config, reach, &mut RejectionCounts::default());
+        grasps = reachable_best_first(shallower, &|_| false, Some(world), context, config, reach, &mut RejectionCounts::default());
         counts.kept_shallower = grasps.len();
     }
     counts.kept = grasps.len();
@@ -827,7 +821,8 @@ pub const SCORE_RESOLUTION: f64 = 1e-9;
 /// was tried first (seed 9365).
 pub const MIN_STROKE_ROOM_M: f64 = 0.005;
 
-/// The scored grasps sorted best first (those leaving the fingers
+/// The scored grasps sorted best first (those `tried_later` holds after all
+/// the others; within each part those leaving the fingers
 /// [`MIN_STROKE_ROOM_M`] of their stroke first; within each group those
 /// clearing the neighbours by [`GoalGraspConfig::neighbour_clearance_m`]
 /// first, [`with_neighbour_clearance`]) and kept where the gripper sweeps
@@ -838,6 +833,7 @@ pub const MIN_STROKE_ROOM_M: f64 = 0.005;
 /// grasps are kept.
 fn reachable_best_first(
     mut scored: Vec<Grasp>,
+    tried_later: &dyn Fn(&Grasp) -> bool,
     world: Option<&CollisionWorld>,
     context: &SceneContext,
     config: &GoalGraspConfig,
@@ -863,11 +859,16 @@ fn reachable_best_first(
             counts.count(&Rejection::Unreachable);
         }
     };
-    let (roomy, tight): (Vec<Grasp>, Vec<Grasp>) = scored.into_iter().partition(|g| gripper.stroke_m - g.width >= MIN_STROKE_ROOM_M);
+    let (first, later): (Vec<Grasp>, Vec<Grasp>) = scored.into_iter().partition(|g| !tried_later(g));
+    let has_room = |g: &Grasp| gripper.stroke_m - g.width >= MIN_STROKE_ROOM_M;
+    let groups = [first, later].into_iter().flat_map(|part| {
+        let (roomy, tight): (Vec<Grasp>, Vec<Grasp>) = part.into_iter().partition(has_room);
+        [roomy, tight]
+    });
     // Those that do not clear the neighbours wait until every one of their group that does has
     // been tried; the clearance is only asked of grasps the limit may still take.
     let clearance = world.filter(|_| config.neighbour_clearance_m > 0.0);
-    for group in [roomy, tight] {
+    for group in groups {
         let mut close = Vec::new();
         for grasp in group {
             if grasps.len() >= limit {
