@@ -72,7 +72,8 @@
 //!   the seen arc bulges enough to give its radius ([`MIN_SAGITTA_M`]).
 //! - **Box** (phone, book, medicine box): a box standing on one of its faces
 //!   is rebuilt on its footprint, the smallest rectangle holding the points
-//!   in its upper half ([`FOOTPRINT_HEIGHT_FRACTION`]; see
+//!   in its upper half ([`FOOTPRINT_HEIGHT_FRACTION`]), or the one along
+//!   whose sides they lie where a neighbour cuts the top short (see
 //!   [`super::footprint_rectangle`]): RCV's yaw can be a few degrees off a
 //!   long box's, and the box around it is then wider than the object. The
 //!   seen top covers the footprint only when nothing hides part of it, so the
@@ -110,7 +111,7 @@ use crate::shape_family::ShapeFamily;
 
 use super::family_curved::chord_angle;
 use super::family_sphere::LONG_FRUIT_RATIO;
-use super::footprint_rectangle::trimmed_min_area_rectangle;
+use super::footprint_rectangle::{footprint_rectangle, trimmed_min_area_rectangle};
 use super::gripper_collision::TablePlane;
 use super::value_range;
 
@@ -759,8 +760,8 @@ fn footprint_body(clear: &[Point3<f64>], claimed: &[bool]) -> Vec<usize> {
 }
 
 /// A box standing on one of its faces, rebuilt on its footprint: its yaw and
-/// horizontal edges from the smallest rectangle holding its upper points
-/// ([`trimmed_min_area_rectangle`]), its top from the points and its bottom on
+/// horizontal edges from the rectangle of its upper points
+/// ([`footprint_rectangle`]), its top from the points and its bottom on
 /// the table. The points [`FOOTPRINT_CLEARANCE_M`] clear of the table are
 /// first linked into clusters at [`FOOTPRINT_LINK_M`], and sizeable pieces apart
 /// from the largest are left out ([`footprint_body`]): a neighbour's strip in
@@ -788,7 +789,7 @@ fn fit_footprint(
     if upper.len() < MIN_FIT_POINTS {
         return None;
     }
-    let rectangle = trimmed_min_area_rectangle(&upper)?;
+    let rectangle = footprint_rectangle(&upper)?;
     let reference = horizontal_half_extent(bbox, frame);
     let half_longest = rectangle.length_along.max(rectangle.length_across) / 2.0;
     if !plausible(half_longest, reference, PLAUSIBLE_RATIO) {

@@ -13,7 +13,9 @@
 //! of the points' coordinates across it, the area minimised over the yaw on
 //! a coarse grid and then about its best angle; the edges at that yaw are
 //! read at the [`EDGE_QUANTILE`] and grown back by what it cuts off an
-//! evenly filled rectangle.
+//! evenly filled rectangle. Where a neighbour in front cuts the top short,
+//! the smallest rectangle can turn to the cut; the yaw along which the most
+//! points lie on the rectangle's sides is then taken ([`footprint_rectangle`]).
 
 /// While the yaw is searched, each side of the rectangle cuts off this
 /// fraction of the points beyond it: a small one, since a rectangle turned
@@ -55,26 +57,72 @@ pub struct Rectangle {
 /// grown back by what that cuts off an evenly filled rectangle; `None` for
 /// fewer than 3 points.
 pub fn trimmed_min_area_rectangle(points: &[(f64, f64)]) -> Option<Rectangle> {
+    rectangle_at_best_yaw(points, MAX_COARSE_POINTS, trimmed_area)
+}
+
+/// Points within this distance of a side of the trimmed rectangle lie on
+/// that side ([`points_on_the_sides`]), metres: the depth noise's blur of an
+/// edge, 1-2 mm on the simulated camera.
+pub const ON_EDGE_BAND_M: f64 = 0.002;
+/// A yaw that puts this many times as many points on the rectangle's sides
+/// as the smallest rectangle's yaw does is taken instead of it
+/// ([`footprint_rectangle`]) **(decision)**.
+pub const SIDES_GAIN: f64 = 1.2;
+
+/// The rectangle of a box's seen top **(decision)**: the smallest-area one
+/// ([`trimmed_min_area_rectangle`]), unless another yaw puts
+/// [`SIDES_GAIN`] times as many points on the trimmed rectangle's sides
+/// ([`points_on_the_sides`]), when the rectangle at that yaw; `None` for
+/// fewer than 3 points. A top that a neighbour in front cuts short ends at
+/// the neighbour's outline, not at a side of the box, and the smallest
+/// rectangle may turn to that outline: a phone's top cut to a right
+/// triangle has the same area turned to the cut as to its sides, and was
+/// boxed 20 degrees off (seed 6132 of the occluded trials); two sides of a
+/// large box seen without its top, an L, were boxed along its diagonal, 27
+/// degrees off (seed 6190). Along the box's sides lie the points of every
+/// side in view; along the cut, those of one outline, seldom straight. On a
+/// top seen whole the two yaws agree to a degree or two, and where its points
+/// are sparse the count is noisy, so the smallest rectangle stands unless
+/// clearly beaten.
+pub fn footprint_rectangle(points: &[(f64, f64)]) -> Option<Rectangle> {
+    let smallest = trimmed_min_area_rectangle(points)?;
+    let along_sides = rectangle_at_best_yaw(points, MAX_POINTS, |p, a, scratch| -points_on_the_sides(p, a, scratch))?;
+    let sample = subsample(points, MAX_POINTS);
+    let mut scratch = Vec::with_capacity(sample.len());
+    let mut on_sides = |r: &Rectangle| points_on_the_sides(&sample, r.angle, &mut scratch);
+    let gained = on_sides(&along_sides) >= SIDES_GAIN * on_sides(&smallest);
+    Some(if gained { along_sides } else { smallest })
+}
+
+/// An even subsample of at most `most` of `points`.
+fn subsample(points: &[(f64, f64)], most: usize) -> Vec<(f64, f64)> {
+    points.iter().step_by(points.len().div_ceil(most).max(1)).copied().collect()
+}
+
+/// The rectangle at the yaw that minimises `cost` (points, angle, scratch),
+/// searched on a coarse grid over at most `coarse_points` of `points` and
+/// then about its best angle, its edges read at the [`EDGE_QUANTILE`] and
+/// grown back; `None` for fewer than 3 points.
+fn rectangle_at_best_yaw(
+    points: &[(f64, f64)],
+    coarse_points: usize,
+    cost: impl Fn(&[(f64, f64)], f64, &mut Vec<f64>) -> f64,
+) -> Option<Rectangle> {
     if points.len() < 3 {
         return None;
     }
-    let subsample = |most: usize| -> Vec<(f64, f64)> { points.iter().step_by(points.len().div_ceil(most)).copied().collect() };
-    let (coarse_sample, sample) = (subsample(MAX_COARSE_POINTS), subsample(MAX_POINTS));
+    let (coarse_sample, sample) = (subsample(points, coarse_points), subsample(points, MAX_POINTS));
     let mut scratch = Vec::with_capacity(sample.len());
     let quarter = std::f64::consts::FRAC_PI_2;
     let coarse_step = quarter / COARSE_ANGLES as f64;
-    let area_at = |points: &[(f64, f64)], angle: f64, scratch: &mut Vec<f64>| {
-        let (along, across) = trimmed_extents(points, angle, TRIM_QUANTILE, scratch);
-        (along.1 - along.0) * (across.1 - across.0)
-    };
     let coarse = (0..COARSE_ANGLES)
         .map(|i| -quarter / 2.0 + i as f64 * coarse_step)
-        .map(|a| (a, area_at(&coarse_sample, a, &mut scratch)))
+        .map(|a| (a, cost(&coarse_sample, a, &mut scratch)))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     let fine_steps = (coarse_step / FINE_STEP_RAD).ceil() as i64;
     let (angle, _) = (-fine_steps..=fine_steps)
         .map(|k| coarse.0 + k as f64 * FINE_STEP_RAD)
-        .map(|a| (a, area_at(&sample, a, &mut scratch)))
+        .map(|a| (a, cost(&sample, a, &mut scratch)))
         .min_by(|a, b| a.1.total_cmp(&b.1))?;
     let (along, across) = trimmed_extents(&sample, angle, EDGE_QUANTILE, &mut scratch);
     let (mid_along, mid_across) = ((along.0 + along.1) / 2.0, (across.0 + across.1) / 2.0);
@@ -92,6 +140,22 @@ pub fn trimmed_min_area_rectangle(points: &[(f64, f64)]) -> Option<Rectangle> {
     } else {
         Rectangle { center, angle, length_along, length_across }
     })
+}
+
+/// The area of the rectangle at `angle` whose sides each cut off [`TRIM_QUANTILE`] of `points`.
+fn trimmed_area(points: &[(f64, f64)], angle: f64, scratch: &mut Vec<f64>) -> f64 {
+    let (along, across) = trimmed_extents(points, angle, TRIM_QUANTILE, scratch);
+    (along.1 - along.0) * (across.1 - across.0)
+}
+
+/// The number of `points` within [`ON_EDGE_BAND_M`] of a side of the
+/// trimmed rectangle at `angle` (each side cutting off [`TRIM_QUANTILE`] of
+/// them), once for each side they are near.
+fn points_on_the_sides(points: &[(f64, f64)], angle: f64, scratch: &mut Vec<f64>) -> f64 {
+    let (along, across) = trimmed_extents(points, angle, TRIM_QUANTILE, scratch);
+    let (s, c) = angle.sin_cos();
+    let near = |value: f64, (lo, hi): (f64, f64)| usize::from(value - lo < ON_EDGE_BAND_M) + usize::from(hi - value < ON_EDGE_BAND_M);
+    points.iter().map(|&(x, y)| near(x * c + y * s, along) + near(-x * s + y * c, across)).sum::<usize>() as f64
 }
 
 /// The trimmed (low, high) coordinates of `points` along the axis at `angle`
@@ -134,24 +198,86 @@ mod tests {
             .collect()
     }
 
+    /// The rectangle's long and short edges and the angle between its long
+    /// axis and `angle`, degrees, up to a half turn.
+    fn long_axis_off_deg(r: &Rectangle, angle: f64) -> (f64, f64, f64) {
+        // Up to a quarter turn with the edges swapped.
+        let (long, short, long_angle) = if r.length_along >= r.length_across {
+            (r.length_along, r.length_across, r.angle)
+        } else {
+            (r.length_across, r.length_along, r.angle + std::f64::consts::FRAC_PI_2)
+        };
+        let off = (long_angle - angle).rem_euclid(std::f64::consts::PI);
+        (long, short, off.min(std::f64::consts::PI - off).to_degrees())
+    }
+
+    /// `points` turned by `angle` about the origin, then moved by `offset`.
+    fn turned(points: &[(f64, f64)], angle: f64, offset: (f64, f64)) -> Vec<(f64, f64)> {
+        let (s, c) = angle.sin_cos();
+        points.iter().map(|&(x, y)| (offset.0 + x * c - y * s, offset.1 + x * s + y * c)).collect()
+    }
+
     #[test]
     fn a_turned_phone_gets_its_yaw_and_edges_back() {
         for (k, angle_deg) in [-40.0f64, -12.0, 3.5, 30.0].into_iter().enumerate() {
             let angle = angle_deg.to_radians();
             let points = filled((0.3, -0.1), angle, 0.15, 0.075, 4000, k as u64);
             let r = trimmed_min_area_rectangle(&points).expect("a rectangle");
-            // Up to a quarter turn with the edges swapped.
-            let (long, short, long_angle) = if r.length_along >= r.length_across {
-                (r.length_along, r.length_across, r.angle)
-            } else {
-                (r.length_across, r.length_along, r.angle + std::f64::consts::FRAC_PI_2)
-            };
-            let off = (long_angle - angle).rem_euclid(std::f64::consts::PI);
-            let off = off.min(std::f64::consts::PI - off);
-            assert!(off.to_degrees() < 0.5, "{angle_deg}: {} deg off", off.to_degrees());
+            let (long, short, off) = long_axis_off_deg(&r, angle);
+            assert!(off < 0.5, "{angle_deg}: {off} deg off");
             assert!((long - 0.15).abs() < 0.001 && (short - 0.075).abs() < 0.001, "{angle_deg}: {long} x {short}");
             assert!((r.center.0 - 0.3).abs() < 0.001 && (r.center.1 + 0.1).abs() < 0.001, "{angle_deg}: {:?}", r.center);
         }
+    }
+
+    #[test]
+    fn a_top_cut_short_by_a_round_neighbour_keeps_the_yaw_of_its_sides() {
+        // A phone's top, 150 x 72 mm, of which a round neighbour in front
+        // hides the part inside a circle through two opposite corners: a
+        // triangle with two straight sides and a curved cut, turned 10 degrees.
+        let whole = filled((0.0, 0.0), 0.0, 0.15, 0.072, 4000, 5);
+        let (bx, by) = (0.072f64, 0.15);
+        let t = 0.2 / bx.hypot(by);
+        let (cx, cy, radius) = (-t * bx, -t * by, (0.075f64.powi(2) + 0.036f64.powi(2) + 0.04).sqrt());
+        let seen: Vec<(f64, f64)> = whole.into_iter().filter(|&(x, y)| (x - cx).hypot(y - cy) >= radius).collect();
+        assert!(seen.len() > 1000 && seen.len() < 1600, "{}", seen.len());
+        let angle = 10f64.to_radians();
+        let points = turned(&seen, angle, (0.35, 0.3));
+        let (_, _, off) = long_axis_off_deg(&footprint_rectangle(&points).expect("a rectangle"), angle);
+        assert!(off < 1.0, "{off} deg off");
+        // The smallest rectangle turns towards the cut.
+        let (_, _, smallest_off) = long_axis_off_deg(&trimmed_min_area_rectangle(&points).expect("a rectangle"), angle);
+        assert!(smallest_off > 10.0, "{smallest_off} deg off");
+    }
+
+    #[test]
+    fn two_sides_seen_without_the_top_give_the_box_its_yaw() {
+        // The upper edges of two sides of a box 150 x 60 mm, an L of points a
+        // millimetre apart and up to half a millimetre off, turned 20 degrees.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut jitter = || rng.random_range(-0.0005..0.0005);
+        let long_side: Vec<(f64, f64)> = (0..150).map(|i| (0.001 * f64::from(i), 0.0)).collect();
+        let short_side: Vec<(f64, f64)> = (1..60).map(|i| (0.0, 0.001 * f64::from(i))).collect();
+        let l: Vec<(f64, f64)> = long_side.into_iter().chain(short_side).map(|(x, y)| (x + jitter(), y + jitter())).collect();
+        let angle = 20f64.to_radians();
+        let points = turned(&l, angle, (-0.2, 0.4));
+        let (long, _, off) = long_axis_off_deg(&footprint_rectangle(&points).expect("a rectangle"), angle);
+        assert!(off < 1.0, "{off} deg off");
+        assert!((long - 0.15).abs() < 0.005, "{long}");
+        // The smallest rectangle lies along the L's diagonal.
+        let (_, _, smallest_off) = long_axis_off_deg(&trimmed_min_area_rectangle(&points).expect("a rectangle"), angle);
+        assert!(smallest_off > 10.0, "{smallest_off} deg off");
+    }
+
+    #[test]
+    fn a_top_seen_whole_keeps_the_smallest_rectangle() {
+        for (k, angle_deg) in [-40.0f64, -12.0, 3.5, 30.0].into_iter().enumerate() {
+            for n in [300, 4000] {
+                let points = filled((0.3, -0.1), angle_deg.to_radians(), 0.15, 0.075, n, k as u64);
+                assert_eq!(footprint_rectangle(&points), trimmed_min_area_rectangle(&points), "{angle_deg} deg, {n} points");
+            }
+        }
+        assert!(footprint_rectangle(&[(0.0, 0.0), (1.0, 0.0)]).is_none());
     }
 
     #[test]
