@@ -85,7 +85,9 @@
 //!   then grow it past its one hidden face
 //!   ([`super::hidden_faces::completed_past_hidden_face`]) or, where no one
 //!   face is hidden, take its longer level side as cut short
-//!   ([`lengthen_hidden_side`]).
+//!   ([`lengthen_hidden_side`]). A box that RCV gave leaning is levelled
+//!   onto a face before all this ([`levelled_box`]): a box on the table lies
+//!   on one.
 //!
 //! - **Tool** lying on the table (pen, screwdriver): its yaw, length and
 //!   round section from its points (`fit_lying_round`).
@@ -1312,6 +1314,32 @@ pub fn turned_to_seen_footprint(bbox: &OrientedBox3, seen: &OrientedBox3, gravit
     OrientedBox3 { center: bbox.center, size, rotation: seen.rotation }
 }
 
+/// A box-shaped object's box levelled **(decision, beyond the thesis)**: a
+/// box resting on the table lies on one of its faces, so where the box's axis
+/// nearest to gravity is more than [`UPRIGHT_TOLERANCE_DEG`] off it, the lean
+/// is RCV's, and the box is turned by the least rotation that takes that axis
+/// onto gravity, about its centre, its edges kept. A remote 22 mm thick half
+/// hidden behind a neighbour was boxed leaning 32 degrees; no footprint is
+/// fitted to a leaning box, and the grasp square to it came in leaning and
+/// closed on the remote's top and bottom faces at 75 degrees to them
+/// (seed 6706 of the occluded trials). An upright box, or one without a
+/// finite turn, is returned as it was.
+pub fn levelled_box(bbox: &OrientedBox3, gravity: &Vector3<f64>) -> OrientedBox3 {
+    let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
+    let m = bbox.rotation.matrix();
+    let Some((axis, cos)) = (0..3).map(|i| (i, m.column(i).dot(&g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
+        return *bbox;
+    };
+    if cos.abs() >= UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
+        return *bbox;
+    }
+    let down = m.column(axis).into_owned() * cos.signum();
+    match Rotation3::rotation_between(&down, &g) {
+        Some(turn) if turn.angle().is_finite() => OrientedBox3 { rotation: turn * bbox.rotation, ..*bbox },
+        _ => *bbox,
+    }
+}
+
 /// A box axis within this angle of gravity counts as vertical for [`rest_on_table`], degrees.
 pub const UPRIGHT_TOLERANCE_DEG: f64 = 10.0;
 /// [`rest_on_table`] closes gaps up to this size under a box, metres; a larger
@@ -2174,6 +2202,34 @@ mod tests {
             assert_eq!(turned_to_seen_footprint(&other, &seen, &Vector3::y()), other, "turn {turn} rad");
         }
         assert_eq!(turned_to_seen_footprint(&rcv, &seen, &Vector3::zeros()), rcv);
+    }
+
+    #[test]
+    fn a_leaning_box_is_levelled_onto_a_face() {
+        // Gravity +y. A remote 175 x 22 x 44 mm lying flat along x at yaw 0.4 rad,
+        // boxed leaning 32 degrees about its length, as RCV gave it on seed 6706.
+        let level = Rotation3::from_axis_angle(&Vector3::y_axis(), 0.4);
+        let long_axis = level * Vector3::x();
+        let leaning = OrientedBox3 {
+            center: Point3::new(0.1, 0.45, 0.7),
+            size: Vector3::new(0.175, 0.022, 0.044),
+            rotation: Rotation3::from_axis_angle(&Unit::new_normalize(long_axis), 32f64.to_radians()) * level,
+        };
+        let done = levelled_box(&leaning, &Vector3::y());
+        assert_eq!((done.center, done.size), (leaning.center, leaning.size), "turned about its centre, its edges kept");
+        // Its thin edge now along gravity, its length where it was: the turn is about the length.
+        assert!((done.rotation * Vector3::y() - Vector3::y()).norm() < 1e-9, "{:?}", done.rotation * Vector3::y());
+        assert!((done.rotation * Vector3::x() - long_axis).norm() < 1e-9);
+        assert!((done.rotation.matrix() - level.matrix()).norm() < 1e-9);
+        // Leaning about another axis, the axis nearest gravity still ends on it, pointing the same way.
+        let tipped = OrientedBox3 { rotation: Rotation3::from_euler_angles(0.3, 0.2, -0.35) * level, ..leaning };
+        let nearest = |b: &OrientedBox3| (0..3).map(|i| (b.rotation.matrix().column(i).dot(&Vector3::y()))).fold(0.0, |m: f64, c| if c.abs() > m.abs() { c } else { m });
+        assert!(nearest(&tipped).abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos());
+        assert!((nearest(&levelled_box(&tipped, &Vector3::y())) - nearest(&tipped).signum()).abs() < 1e-9);
+        // Within the upright tolerance, or without gravity: as it was.
+        let upright = OrientedBox3 { rotation: Rotation3::from_axis_angle(&Unit::new_normalize(long_axis), 0.1) * level, ..leaning };
+        assert_eq!(levelled_box(&upright, &Vector3::y()), upright);
+        assert_eq!(levelled_box(&leaning, &Vector3::zeros()), leaning);
     }
 
     #[test]

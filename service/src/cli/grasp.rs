@@ -11,7 +11,7 @@ use handover_core::grasp::{
     TablePlane, antipodal_object_grasps, generate_candidates,
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
-use handover_core::grasp::box_refinement::{lengthen_hidden_side, refine_box_among, rest_on_table, turned_to_seen_footprint};
+use handover_core::grasp::box_refinement::{lengthen_hidden_side, levelled_box, refine_box_among, rest_on_table, turned_to_seen_footprint};
 use handover_core::grasp::hidden_faces::{completed_from_seen_top, hidden_face_shares, hidden_faces};
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::{MIN_POINTS as MIN_REBUILT_POINTS, unrefined_object_box};
@@ -106,7 +106,8 @@ pub const SEEN_FACE_CLEARANCE_M: f64 = 0.003;
 /// of a refined neighbour's box where [`MIN_REBUILT_POINTS`] are left: a water bottle and a
 /// large cylinder half hidden behind a large box and a larger cylinder had boxes rebuilt on
 /// the object in front, wider than the stroke, seeds 4013 and 4020 of the occluded trials),
-/// round objects' boxes completed on the unseen side,
+/// round objects' boxes completed on the unseen side, box-shaped objects'
+/// leaning boxes levelled onto a face ([`levelled_box`]),
 /// spheres', containers', flat rings', upright and lying cylinders', lying tools' and lying fruits' boxes refined
 /// from their points, the table and the other detections' boxes ([`refine_box_among`]), boxes rebuilt on their footprint where at
 /// most [`MAX_OCCLUDED_OUTLINE`] of their outline borders something nearer,
@@ -156,6 +157,8 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
             let (completed, hidden_side) = ShapeFamily::of_class(&d.class)
                 .map(|family| {
                     let symmetric = complete_symmetric_box(&detected, family, &Point3::origin(), &context.gravity);
+                    // A box on the table lies on a face: RCV's lean is levelled out first.
+                    let symmetric = if family == ShapeFamily::Box { levelled_box(&symmetric, &context.gravity) } else { symmetric };
                     // A box's footprint comes from its seen top, which an occluder cuts short.
                     let top_hidden = || hidden_outline.is_none_or(|f| f > MAX_OCCLUDED_OUTLINE);
                     let fitted = refine_box_among(&symmetric, family, &points, &context.gravity, context.table.as_ref(), &others);
