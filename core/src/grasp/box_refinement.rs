@@ -2223,7 +2223,10 @@ mod tests {
         assert!((done.rotation.matrix() - level.matrix()).norm() < 1e-9);
         // Leaning about another axis, the axis nearest gravity still ends on it, pointing the same way.
         let tipped = OrientedBox3 { rotation: Rotation3::from_euler_angles(0.3, 0.2, -0.35) * level, ..leaning };
-        let nearest = |b: &OrientedBox3| (0..3).map(|i| (b.rotation.matrix().column(i).dot(&Vector3::y()))).fold(0.0, |m: f64, c| if c.abs() > m.abs() { c } else { m });
+        // The cosine, signed, of the box's axis nearest gravity.
+        let nearest = |b: &OrientedBox3| {
+            (0..3).map(|i| b.rotation.matrix().column(i).dot(&Vector3::y())).max_by(|p, q| p.abs().total_cmp(&q.abs())).unwrap_or(0.0)
+        };
         assert!(nearest(&tipped).abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos());
         assert!((nearest(&levelled_box(&tipped, &Vector3::y())) - nearest(&tipped).signum()).abs() < 1e-9);
         // Within the upright tolerance, or without gravity: as it was.
