@@ -66,7 +66,9 @@ pub fn trimmed_min_area_rectangle(points: &[(f64, f64)]) -> Option<Rectangle> {
 pub const ON_EDGE_BAND_M: f64 = 0.002;
 /// A yaw that puts this many times as many points on the rectangle's sides
 /// as the smallest rectangle's yaw does is taken instead of it
-/// ([`footprint_rectangle`]) **(decision)**.
+/// ([`footprint_rectangle`]) **(decision)**: on the occluded grasp trials
+/// (seeds 4000-4099 and 6000-6899) 1.3 gave the same outcomes, and 1.1 lost
+/// a medicine box that the smallest rectangle held (6773).
 pub const SIDES_GAIN: f64 = 1.2;
 
 /// The rectangle of a box's seen top **(decision)**: the smallest-area one
