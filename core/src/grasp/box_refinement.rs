@@ -215,10 +215,8 @@ pub const ROUND_TOP_RATIO: f64 = 1.1;
 /// came 40 mm tall and 39 and 40 mm wide: taken as lying, it was not refitted,
 /// and the grasp at its centre closed on the bottle's cap (seed 4094).
 fn stands_upright(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
-    let m = bbox.rotation.matrix();
-    let along_g = |i: usize| m.column(i).dot(g).abs();
-    let vertical = (0..3).max_by(|&a, &b| along_g(a).total_cmp(&along_g(b))).unwrap_or(0);
-    if along_g(vertical) < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
+    let (vertical, cos) = axis_nearest_gravity(bbox, g);
+    if cos.abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return false;
     }
     let [a, b] = [(vertical + 1) % 3, (vertical + 2) % 3];
@@ -1326,18 +1324,22 @@ pub fn turned_to_seen_footprint(bbox: &OrientedBox3, seen: &OrientedBox3, gravit
 /// finite turn, is returned as it was.
 pub fn levelled_box(bbox: &OrientedBox3, gravity: &Vector3<f64>) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
-    let m = bbox.rotation.matrix();
-    let Some((axis, cos)) = (0..3).map(|i| (i, m.column(i).dot(&g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
-        return *bbox;
-    };
+    let (axis, cos) = axis_nearest_gravity(bbox, &g);
     if cos.abs() >= UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return *bbox;
     }
-    let down = m.column(axis).into_owned() * cos.signum();
+    let down = bbox.rotation.matrix().column(axis).into_owned() * cos.signum();
     match Rotation3::rotation_between(&down, &g) {
         Some(turn) if turn.angle().is_finite() => OrientedBox3 { rotation: turn * bbox.rotation, ..*bbox },
         _ => *bbox,
     }
+}
+
+/// The box's axis nearest to `g` (a unit vector) and the cosine between
+/// them, signed: negative where the axis points against `g`.
+fn axis_nearest_gravity(bbox: &OrientedBox3, g: &Vector3<f64>) -> (usize, f64) {
+    let m = bbox.rotation.matrix();
+    (0..3).map(|i| (i, m.column(i).dot(g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).unwrap_or((0, 0.0))
 }
 
 /// A box axis within this angle of gravity counts as vertical for [`rest_on_table`], degrees.
@@ -1360,13 +1362,11 @@ pub fn rest_on_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TableP
 /// [`rest_on_table`] for gaps up to `max_gap_m`.
 fn grown_down_to_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TablePlane, max_gap_m: f64) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
-    let m = bbox.rotation.matrix();
-    let Some((axis, cos)) = (0..3).map(|i| (i, m.column(i).dot(&g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())) else {
-        return *bbox;
-    };
+    let (axis, cos) = axis_nearest_gravity(bbox, &g);
     if cos.abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return *bbox;
     }
+    let m = bbox.rotation.matrix();
     let gap = table.lowest_height_of_box(&bbox.pose(), &(bbox.size / 2.0));
     if !(gap > 0.0 && gap < max_gap_m) {
         return *bbox;
