@@ -54,7 +54,8 @@
 //! - **Ring** lying flat (tape): the same band, its top face; the centre
 //!   from its edges as for a rim, the radius its outer edge. A tape half
 //!   hidden behind a neighbour had RCV's box 16-23 mm off its centre, and its
-//!   rim pinches missed the wall.
+//!   rim pinches missed the wall. The sectors a neighbour's outline crosses
+//!   are left out of the edges (`MIN_SECTOR_SHARE_OF_MEDIAN`), for a rim too.
 //! - **Cylinder** standing on its end (bottles, jars, cans): a circle
 //!   through the body between [`BODY_BAND`]'s heights, under a bottle's
 //!   shoulder and a jar's lid, refined to the points' distances
@@ -406,7 +407,7 @@ fn fit_upright(
         Band::Rim | Band::RingFace => {
             let (cx, cy, radius) = kasa?;
             let camera = table_coords(&Point3::origin(), frame, table);
-            let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y));
+            let edges = centre_between_rim_edges(&ring, (cx, cy, radius), (camera.x, camera.y), MIN_SECTOR_SHARE_OF_MEDIAN);
             let circle = match (band, edges) {
                 (Band::RingFace, Some(e)) => (e.cx, e.cy, e.outer),
                 (_, Some(e)) => (e.cx, e.cy, (e.inner + e.outer) / 2.0),
@@ -1027,6 +1028,14 @@ pub const RIM_EDGE_QUANTILE: f64 = 0.1;
 pub const RIM_VIEW_SECTOR_DEG: f64 = 60.0;
 /// Fewest points a sector needs, and fewest edge points the fit needs.
 const MIN_SECTOR_POINTS: usize = 3;
+/// A sector holding fewer than this share of the median sector's points is
+/// left out of the edges **(decision)**: an occluder's outline crosses it,
+/// and its edges are the outline's. On 59 tapes seen partly hidden in the
+/// grasp trials (4000-4099, 6000-6999 and the held-out seeds), the centre
+/// came 1.26 mm off the true axis on average (3.2 at most) with every
+/// sector, 0.97 (2.3) without those; on 12 tapes of seeds 11000-11399, not
+/// looked at before, 0.96 (1.8) and 0.75 (1.4).
+pub const MIN_SECTOR_SHARE_OF_MEDIAN: f64 = 0.5;
 const MIN_RIM_EDGE_POINTS: usize = RIM_SECTORS / 2;
 /// Refits of the centre from the edges.
 const RIM_EDGE_REFITS: usize = 2;
@@ -1041,10 +1050,12 @@ const RIM_EDGE_REFITS: usize = 2;
 /// side have no wall in front of them, so the centre is fitted to those (and
 /// to both edges at the sides), each sector's edges being
 /// [`RIM_EDGE_QUANTILE`] of its points' distances: two concentric circles
-/// with one centre, x^2 + y^2 = 2 a x + 2 b y + c_edge. `camera` is the
-/// camera's position in the same plane. `None` where too few sectors see
-/// the rim (the first circle is then kept).
-fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera: (f64, f64)) -> Option<RimEdges> {
+/// with one centre, x^2 + y^2 = 2 a x + 2 b y + c_edge. Sectors with fewer
+/// than `min_sector_share` of the median sector's points are left out
+/// ([`MIN_SECTOR_SHARE_OF_MEDIAN`]). `camera` is the camera's position in
+/// the same plane. `None` where too few sectors see the rim (the first
+/// circle is then kept).
+fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera: (f64, f64), min_sector_share: f64) -> Option<RimEdges> {
     let mut fitted: Option<RimEdges> = None;
     let view_cos = RIM_VIEW_SECTOR_DEG.to_radians().cos();
     for _ in 0..RIM_EDGE_REFITS {
@@ -1057,9 +1068,14 @@ fn centre_between_rim_edges(ring: &[(f64, f64)], circle: (f64, f64, f64), camera
             let k = ((turn * RIM_SECTORS as f64) as usize).min(RIM_SECTORS - 1);
             sectors[k].push((dx.hypot(dy), dx, dy));
         }
+        // A sector with far fewer points than most is cut by an occluder's outline, and its edges are not the rim's.
+        let mut counts: Vec<usize> = sectors.iter().map(Vec::len).filter(|&n| n >= MIN_SECTOR_POINTS).collect();
+        counts.sort_unstable();
+        let Some(&median) = counts.get(counts.len() / 2) else { return fitted };
+        let least = (min_sector_share * median as f64).max(MIN_SECTOR_POINTS as f64);
         // (x, y, outer edge?)
         let mut edges: Vec<(f64, f64, bool)> = Vec::new();
-        for sector in sectors.iter().filter(|s| s.len() >= MIN_SECTOR_POINTS) {
+        for sector in sectors.iter().filter(|s| s.len() as f64 >= least) {
             let (sx, sy) = sector.iter().fold((0.0, 0.0), |(a, b), p| (a + p.1 / p.0.max(1e-12), b + p.2 / p.0.max(1e-12)));
             let Some(direction) = nalgebra::Vector2::new(sx, sy).try_normalize(1e-12) else { continue };
             let mut radii: Vec<f64> = sector.iter().map(|p| p.0).collect();
@@ -1840,6 +1856,33 @@ mod tests {
         // A tape standing on its edge (the box's shortest edge level) is left as it was.
         let on_edge = OrientedBox3 { size: Vector3::new(0.047, 0.1, 0.1), ..seen };
         assert_eq!(refine_box_with_points(&on_edge, ShapeFamily::Ring, &points, &Vector3::y(), Some(&table())), on_edge);
+    }
+
+    #[test]
+    fn a_tape_cut_by_an_occluder_is_centred_from_its_whole_sectors() {
+        // The tape of `seen_tape`, more than half hidden by a neighbour in
+        // front whose outline runs square to the view and then 20 degrees
+        // off it, 10 mm past the axis: the sectors the outline crosses are
+        // partly seen, and their edges are the outline's, not the tape's.
+        let axis = Point3::new(0.01, 0.5, 0.5);
+        let height = 0.047;
+        for degrees in [0.0f64, 20.0] {
+            let across = Vector3::new(degrees.to_radians().sin(), 0.0, degrees.to_radians().cos());
+            let points = seen_hollow_ring(axis - Vector3::y() * height, (0.035, 0.05), (16, 40, height), 0.001, 11, |p| (p - axis).dot(&across) >= 0.01);
+            let seen = OrientedBox3 { center: axis + Vector3::new(0.0, -0.0235, 0.02), size: Vector3::new(0.085, 0.047, 0.085), rotation: Rotation3::identity() };
+            let frame = upright_frame(&seen, &Vector3::y());
+            let (local, top) = on_the_table(&points, &frame, &table()).expect("points on the table");
+            let ring: Vec<(f64, f64)> = local.iter().filter(|q| q.z >= top - RIM_BAND_BELOW_M && q.z <= top + RIM_BAND_M).map(|q| (q.x, q.y)).collect();
+            let (truth, camera) = (table_coords(&axis, &frame, &table()), table_coords(&Point3::origin(), &frame, &table()));
+            let circle = fit_circle(&ring).expect("a circle");
+            let off = |share: f64| {
+                let e = centre_between_rim_edges(&ring, circle, (camera.x, camera.y), share).expect("edges");
+                (e.cx - truth.x).hypot(e.cy - truth.y)
+            };
+            let (whole_sectors, every_sector) = (off(MIN_SECTOR_SHARE_OF_MEDIAN), off(0.0));
+            assert!(whole_sectors < 1e-3, "{degrees} degrees: {whole_sectors} m off the axis");
+            assert!(every_sector > whole_sectors + 5e-4, "{degrees} degrees: with the cut sectors {every_sector} m off, without {whole_sectors} m");
+        }
     }
 
     #[test]
