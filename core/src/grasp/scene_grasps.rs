@@ -49,7 +49,8 @@
 //! neighbours' boxes and those points by a margin come before the ones that
 //! pass closer, with the fingers opened less where that is what clears them
 //! ([`GoalGraspConfig::neighbour_clearance_m`]): a neighbour's box from one
-//! view can stop short of it. Grasps whose width leaves the fingers less than
+//! view can stop short of it. A half-hidden target asks a smaller margin
+//! ([`HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M`]). Grasps whose width leaves the fingers less than
 //! [`MIN_STROKE_ROOM_M`] of their stroke come after all the others: they
 //! cannot open their full margin wider than the box. A pen's grasps whose
 //! fingertips stop short of its shaft's axis come after those reaching it
@@ -91,14 +92,26 @@ use super::{
 pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
 
 /// A target more of whose outline than this borders something nearer
-/// ([`SceneObject::hidden_outline`]) keeps the score order: the grasps
-/// clearing the neighbours are not put first ([`GoalGraspConfig::neighbour_clearance_m`]).
-/// A box's grasps then open the fingers to the stroke wherever that passes
+/// ([`SceneObject::hidden_outline`]) asks its grasps to clear the neighbours
+/// by only [`HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M`], not
+/// [`GoalGraspConfig::neighbour_clearance_m`]. A box's grasps then open the fingers to the stroke wherever that passes
 /// the collision check and the seen surface ([`opens_wide_when_hidden`],
 /// **decision, beyond the thesis**): RCV's box of a medicine box of which only a corner showed
 /// behind a large box came 41 mm wide for 54, and the finger opened 3 cm
 /// wider than that came down on it (seed 4050 of the occluded trials).
 pub const MAX_HIDDEN_OUTLINE_FOR_CLEARANCE: f64 = 0.15;
+
+/// The clearance from its neighbours' boxes and the seen points that puts a
+/// grasp first for a target more than [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`] of
+/// whose outline is hidden, metres **(decision, beyond the thesis)**. Its box
+/// is the less certain, and a grasp kept a full centimetre from its occluder
+/// goes round the box's hidden side, up to 15 mm short (two fruit and a jar
+/// failed so with 1 cm). With no clearance asked, the palm met a neighbour
+/// the plan had passed by a millimetre or less: a pen beside a tall box
+/// (seed 6151 of the occluded trials), a medicine box beside a large box
+/// (6933), a small box beside a cup (8449 of the held-out trials). 2 mm held
+/// those; 4 mm gained nothing on 4000-4099 and 6000-6699 and lost two.
+pub const HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M: f64 = 0.002;
 
 /// Whether a target of `family` more than [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`]
 /// of whose outline is hidden has its fingers opened to the stroke wherever
@@ -280,8 +293,8 @@ pub struct GoalGraspConfig {
     /// A neighbour's box comes from one view and can stop short of the
     /// object (a cucumber's tapered tip, a mug's hidden handle, the far end
     /// of a half-hidden screwdriver). A target more than
-    /// [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`] of whose outline is hidden keeps
-    /// the score order.
+    /// [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`] of whose outline is hidden asks
+    /// the smaller of this and [`HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M`].
     pub neighbour_clearance_m: f64,
     /// A grasp that does not clear its neighbours so with the fingers opened
     /// [`CollisionConfig::opening_margin_m`] wider than it, but does with
@@ -658,9 +671,10 @@ pub(crate) fn filter_and_score(
     reach: &dyn Reachability,
 ) -> Result<ObjectGrasps, NoFeasibleGrasp> {
     let object = &objects[index];
-    // A target partly hidden has the less certain box: the grasp clearing its occluder goes round its hidden side.
+    // A target partly hidden has the less certain box: the grasp kept far from its occluder goes round its hidden side.
     let unsure = object.hidden_outline.is_some_and(|share| share > MAX_HIDDEN_OUTLINE_FOR_CLEARANCE);
-    let config = &GoalGraspConfig { neighbour_clearance_m: if unsure { 0.0 } else { config.neighbour_clearance_m }, ..*config };
+    let clearance = if unsure { config.neighbour_clearance_m.min(HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M) } else { config.neighbour_clearance_m };
+    let config = &GoalGraspConfig { neighbour_clearance_m: clearance, ..*config };
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_box(&object.bbox).map_err(fail)?;
@@ -1399,13 +1413,16 @@ mod tests {
             assert_eq!(g.opening_margin_m, Some(config.near_neighbour_opening_margin_m));
             assert!(clears(g) && !clears(&Grasp { opening_margin_m: None, ..*g }) && world.check(g).is_ok());
         }
-        // A target whose outline is hidden in part keeps the score order; a little is not enough.
+        // A target whose outline is hidden in part asks only the smaller clearance, which every grasp
+        // here has, so it keeps the score order (the next test has some that pass closer); a little
+        // hidden is not enough.
         let with_outline = |share| {
             let hidden = [objects[0].clone().with_hidden_outline(Some(share)), objects[1].clone()];
             object_grasps(&hidden, 0, &context(), &config, &AnyPoseReachable).expect("graspable").grasps
         };
         let hidden = with_outline(MAX_HIDDEN_OUTLINE_FOR_CLEARANCE + 0.1);
         assert_eq!(hidden.len(), plain.grasps.len());
+        assert!(hidden.iter().all(|g| world.clears_neighbours_by(g, HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M)));
         for (h, p) in hidden.iter().zip(&plain.grasps) {
             assert_eq!((h.rotation, h.translation, h.score), (p.rotation, p.translation, p.score));
         }
@@ -1420,6 +1437,32 @@ mod tests {
                 None => assert!(world.check(&wide(g)).is_err()),
             }
         }
+    }
+
+    #[test]
+    fn a_half_hidden_box_puts_first_the_grasps_clearing_its_neighbours_by_2_mm() {
+        // A medicine box half hidden, a book standing 1 cm to its right (+x): its fingers open to the stroke.
+        let target = resting("medicine_box", 0.0, Vector3::new(0.06, 0.05, 0.04)).with_hidden_outline(Some(0.5));
+        let wall = resting("book", 0.03 + 0.01 + 0.05, Vector3::new(0.1, 0.03, 0.2));
+        let objects = [target, wall];
+        let config = GoalGraspConfig::default();
+        let found = object_grasps(&objects, 0, &context(), &config, &AnyPoseReachable).expect("graspable").grasps;
+        let by_score = GoalGraspConfig { neighbour_clearance_m: 0.0, ..config };
+        let plain = object_grasps(&objects, 0, &context(), &by_score, &AnyPoseReachable).expect("graspable").grasps;
+        let world = CollisionWorld::new(config.collision, context().table, [(1, &objects[1].bbox)], TargetShape::None);
+        let clears = |g: &Grasp| world.clears_neighbours_by(g, HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M);
+        // The same grasps, those clearing the book by 2 mm first, each group by score.
+        assert_eq!(found.len(), plain.len());
+        let first_close = found.iter().position(|g| !clears(g)).expect("some pass within 2 mm of the book");
+        assert!(first_close > 0 && found[first_close..].iter().all(|g| !clears(g)));
+        for group in [&found[..first_close], &found[first_close..]] {
+            assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
+        }
+        // By score alone some that pass within 2 mm would come before some that clear it.
+        assert!(plain.iter().skip_while(|g| clears(g)).any(|g| clears(g)));
+        // Its sides not seen whole, every grasp opens to the stroke here.
+        let stroke = config.collision.gripper.stroke_m;
+        assert!(found.iter().all(|g| g.opening_margin_m.is_some_and(|_| (config.collision.opening_of(g) - stroke).abs() < 1e-12)));
     }
 
     #[test]
