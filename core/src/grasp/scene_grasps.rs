@@ -50,7 +50,8 @@
 //! pass closer, with the fingers opened less where that is what clears them
 //! ([`GoalGraspConfig::neighbour_clearance_m`]): a neighbour's box from one
 //! view can stop short of it. A half-hidden target asks a smaller margin
-//! ([`HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M`]). Grasps whose width leaves the fingers less than
+//! ([`HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M`]), and its fingers are never
+//! opened less for it. Grasps whose width leaves the fingers less than
 //! [`MIN_STROKE_ROOM_M`] of their stroke come after all the others: they
 //! cannot open their full margin wider than the box. A pen's grasps whose
 //! fingertips stop short of its shaft's axis come after those reaching it
@@ -112,6 +113,15 @@ pub const MAX_HIDDEN_OUTLINE_FOR_CLEARANCE: f64 = 0.15;
 /// (6933), a small box beside a cup (8449 of the held-out trials). 2 mm held
 /// those; 4 mm gained nothing on 4000-4099 and 6000-6699 and lost two.
 pub const HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M: f64 = 0.002;
+
+/// [`GoalGraspConfig::near_neighbour_opening_margin_m`] for a target more
+/// than [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`] of whose outline is hidden: no
+/// grasp's fingers are opened less to clear a neighbour **(decision, beyond
+/// the thesis)**. The narrower opening trusts the box's sides, and a
+/// half-hidden target's box can be a centimetre off: a pill bottle boxed
+/// 13 mm off, its fingers narrowed to clear a neighbour by 2 mm, put one
+/// through the bottle at the pre-grasp pose (seed 11314 of the occluded trials).
+const NEVER_NARROWED: f64 = f64::INFINITY;
 
 /// Whether a target of `family` more than [`MAX_HIDDEN_OUTLINE_FOR_CLEARANCE`]
 /// of whose outline is hidden has its fingers opened to the stroke wherever
@@ -300,7 +310,8 @@ pub struct GoalGraspConfig {
     /// [`CollisionConfig::opening_margin_m`] wider than it, but does with
     /// them opened only this much wider, is taken with that opening
     /// ([`Grasp::opening_margin_m`]) among the clear ones, metres
-    /// **(decision)**.
+    /// **(decision)**. One no smaller than a grasp's own margin never
+    /// narrows it (a half-hidden target's, `NEVER_NARROWED`).
     pub near_neighbour_opening_margin_m: f64,
     /// When no grasp is kept otherwise, retry those whose gripper hit another
     /// object's box reaching only [`SHALLOWER_DEPTH_FRACTIONS`] of their
@@ -674,7 +685,9 @@ pub(crate) fn filter_and_score(
     // A target partly hidden has the less certain box: the grasp kept far from its occluder goes round its hidden side.
     let unsure = object.hidden_outline.is_some_and(|share| share > MAX_HIDDEN_OUTLINE_FOR_CLEARANCE);
     let clearance = if unsure { config.neighbour_clearance_m.min(HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M) } else { config.neighbour_clearance_m };
-    let config = &GoalGraspConfig { neighbour_clearance_m: clearance, ..*config };
+    // Nor are its fingers opened less to clear a neighbour: that trusts the box's sides.
+    let narrow = if unsure { NEVER_NARROWED } else { config.near_neighbour_opening_margin_m };
+    let config = &GoalGraspConfig { neighbour_clearance_m: clearance, near_neighbour_opening_margin_m: narrow, ..*config };
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_box(&object.bbox).map_err(fail)?;
@@ -1459,10 +1472,34 @@ mod tests {
             assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
         }
         // By score alone some that pass within 2 mm would come before some that clear it.
-        assert!(plain.iter().skip_while(|g| clears(g)).any(|g| clears(g)));
+        assert!(plain.iter().skip_while(|g| clears(g)).any(clears));
         // Its sides not seen whole, every grasp opens to the stroke here.
         let stroke = config.collision.gripper.stroke_m;
         assert!(found.iter().all(|g| g.opening_margin_m.is_some_and(|_| (config.collision.opening_of(g) - stroke).abs() < 1e-12)));
+    }
+
+    #[test]
+    fn a_half_hidden_targets_fingers_are_not_opened_less_to_clear_a_neighbour() {
+        // A pill bottle with a book 17 mm to its right (+x); the fingers open 3 cm wider than the grasp.
+        let mut config = GoalGraspConfig::default();
+        config.collision.opening_margin_m = 0.03;
+        let target = resting("pill_bottle", 0.0, Vector3::new(0.044, 0.068, 0.044));
+        let wall = resting("book", 0.022 + 0.017 + 0.05, Vector3::new(0.1, 0.03, 0.2));
+        let world = CollisionWorld::new(config.collision, context().table, [(1, &wall.bbox)], TargetShape::None);
+        let grasps = |target: SceneObject| {
+            object_grasps(&[target, wall.clone()], 0, &context(), &config, &AnyPoseReachable).expect("graspable").grasps
+        };
+        let narrowed = |g: &Grasp| g.opening_margin_m == Some(config.near_neighbour_opening_margin_m);
+        // Seen whole, some of its grasps are opened less to clear the book by 1 cm.
+        assert!(grasps(target.clone()).iter().any(narrowed));
+        // Half hidden, none is, although some would clear it by 2 mm only so; those come after the ones that clear it.
+        let hidden = grasps(target.with_hidden_outline(Some(0.5)));
+        assert!(hidden.iter().all(|g| g.opening_margin_m.is_none()));
+        let clears = |g: &Grasp| world.clears_neighbours_by(g, HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M);
+        let clears_narrowed = |g: &Grasp| clears(&Grasp { opening_margin_m: Some(config.near_neighbour_opening_margin_m), ..*g });
+        let first_close = hidden.iter().position(|g| !clears(g)).expect("some pass within 2 mm of the book");
+        assert!(hidden[first_close..].iter().all(|g| !clears(g)));
+        assert!(hidden[first_close..].iter().any(clears_narrowed));
     }
 
     #[test]
