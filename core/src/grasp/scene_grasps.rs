@@ -95,8 +95,8 @@ pub const DEFAULT_NEIGHBOUR_CLEARANCE_M: f64 = 0.01;
 /// A target more of whose outline than this borders something nearer
 /// ([`SceneObject::hidden_outline`]) asks its grasps to clear the neighbours
 /// by only [`HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M`], not
-/// [`GoalGraspConfig::neighbour_clearance_m`]. A box's grasps then open the fingers to the stroke wherever that passes
-/// the collision check and the seen surface ([`opens_wide_when_hidden`],
+/// [`GoalGraspConfig::neighbour_clearance_m`]. A box's grasps then open the
+/// fingers to the stroke wherever that passes the collision check and the seen surface ([`opens_wide_when_hidden`],
 /// **decision, beyond the thesis**): RCV's box of a medicine box of which only a corner showed
 /// behind a large box came 41 mm wide for 54, and the finger opened 3 cm
 /// wider than that came down on it (seed 4050 of the occluded trials).
@@ -682,12 +682,18 @@ pub(crate) fn filter_and_score(
     reach: &dyn Reachability,
 ) -> Result<ObjectGrasps, NoFeasibleGrasp> {
     let object = &objects[index];
-    // A target partly hidden has the less certain box: the grasp kept far from its occluder goes round its hidden side.
+    // A target partly hidden has the less certain box: the grasp kept far from its occluder goes round its
+    // hidden side, and fingers opened less to clear a neighbour trust the box's sides.
     let unsure = object.hidden_outline.is_some_and(|share| share > MAX_HIDDEN_OUTLINE_FOR_CLEARANCE);
-    let clearance = if unsure { config.neighbour_clearance_m.min(HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M) } else { config.neighbour_clearance_m };
-    // Nor are its fingers opened less to clear a neighbour: that trusts the box's sides.
-    let narrow = if unsure { NEVER_NARROWED } else { config.near_neighbour_opening_margin_m };
-    let config = &GoalGraspConfig { neighbour_clearance_m: clearance, near_neighbour_opening_margin_m: narrow, ..*config };
+    let config = &if unsure {
+        GoalGraspConfig {
+            neighbour_clearance_m: config.neighbour_clearance_m.min(HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M),
+            near_neighbour_opening_margin_m: NEVER_NARROWED,
+            ..*config
+        }
+    } else {
+        *config
+    };
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
     let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     validate_box(&object.bbox).map_err(fail)?;
@@ -1394,6 +1400,18 @@ mod tests {
         }
     }
 
+    /// Where the first grasp that `clears` does not is, after checking that
+    /// some come before it, that none after it clears, and that each part is
+    /// sorted by score.
+    fn clear_ones_first_each_by_score(grasps: &[Grasp], clears: impl Fn(&Grasp) -> bool) -> usize {
+        let first_close = grasps.iter().position(|g| !clears(g)).unwrap_or(grasps.len());
+        assert!(first_close > 0 && grasps[first_close..].iter().all(|g| !clears(g)));
+        for group in [&grasps[..first_close], &grasps[first_close..]] {
+            assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
+        }
+        first_close
+    }
+
     #[test]
     fn grasps_that_clear_the_neighbours_come_first_opened_less_where_that_clears_them() {
         // The box of the test above and a book lying 2.5 cm to its right (+x),
@@ -1414,11 +1432,7 @@ mod tests {
         assert!(!clears(&plain.grasps[0]) && plain.grasps.iter().all(|g| g.opening_margin_m.is_none()));
         // With the preference, the clear grasps come first, each group by score.
         assert_eq!(cleared.grasps.len(), plain.grasps.len());
-        let first_close = cleared.grasps.iter().position(|g| !clears(g)).unwrap_or(cleared.grasps.len());
-        assert!(first_close > 0 && cleared.grasps[first_close..].iter().all(|g| !clears(g)));
-        for group in [&cleared.grasps[..first_close], &cleared.grasps[first_close..]] {
-            assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
-        }
+        clear_ones_first_each_by_score(&cleared.grasps, clears);
         // Some clear only with the fingers opened 1 cm wider than the grasp, and pass the check so.
         let narrowed: Vec<&Grasp> = cleared.grasps.iter().filter(|g| g.opening_margin_m.is_some()).collect();
         assert!(!narrowed.is_empty());
@@ -1466,11 +1480,8 @@ mod tests {
         let clears = |g: &Grasp| world.clears_neighbours_by(g, HIDDEN_TARGET_NEIGHBOUR_CLEARANCE_M);
         // The same grasps, those clearing the book by 2 mm first, each group by score.
         assert_eq!(found.len(), plain.len());
-        let first_close = found.iter().position(|g| !clears(g)).expect("some pass within 2 mm of the book");
-        assert!(first_close > 0 && found[first_close..].iter().all(|g| !clears(g)));
-        for group in [&found[..first_close], &found[first_close..]] {
-            assert!(group.windows(2).all(|w| w[0].score >= w[1].score - SCORE_RESOLUTION), "sorted");
-        }
+        let first_close = clear_ones_first_each_by_score(&found, clears);
+        assert!(first_close < found.len(), "some pass within 2 mm of the book");
         // By score alone some that pass within 2 mm would come before some that clear it.
         assert!(plain.iter().skip_while(|g| clears(g)).any(clears));
         // Its sides not seen whole, every grasp opens to the stroke here.
