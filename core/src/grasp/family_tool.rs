@@ -30,6 +30,19 @@ pub const HANDLE_THICKNESS_FRACTION: f64 = 0.7;
 /// to span the whole length.
 pub const MIN_HANDLE_POINTS: usize = 20;
 
+/// A pen is at least this long, metres **(decision, beyond Alg. 8)**:
+/// the planner looks this far past the seen end of a pen an occluder cuts
+/// short ([`shortest_length_m`]).
+pub const PEN_SHORTEST_LENGTH_M: f64 = 0.13;
+
+/// The shortest length a tool of `class` has, where it is known: a pen's
+/// shaft is the same all along, so the part an occluder hides can be
+/// grasped as the part seen. None for a screwdriver, whose hidden part may
+/// be its thin blade.
+pub fn shortest_length_m(class: &str) -> Option<f64> {
+    (class == "pen").then_some(PEN_SHORTEST_LENGTH_M)
+}
+
 /// Candidate grasps in the object frame (Alg. 8).
 pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let h = input.frame.half_extents;

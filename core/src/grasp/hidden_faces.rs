@@ -53,6 +53,13 @@ impl BoxFace {
         bbox.rotation.matrix().column(self.axis) * self.sign
     }
 
+    /// The face of `bbox` whose outward normal is nearest `outward`.
+    pub fn nearest(bbox: &OrientedBox3, outward: &Vector3<f64>) -> BoxFace {
+        let along = |axis: usize| bbox.rotation.matrix().column(axis).dot(outward);
+        let axis = (0..3).max_by(|a, b| along(*a).abs().total_cmp(&along(*b).abs())).unwrap_or(0);
+        BoxFace { axis, sign: if along(axis) < 0.0 { -1.0 } else { 1.0 } }
+    }
+
     /// Of the faces in `shares` (level faces of `bbox`), the one whose outward
     /// normal is nearest `direction`; none where no face of them is within 45
     /// degrees of it.
@@ -123,6 +130,24 @@ fn sees_nearer_outside(on_edge: &Point3<f64>, outward: &Vector3<f64>, depth: &De
 /// The faces of `shares` at least [`MIN_HIDDEN_SHARE`] hidden.
 pub fn hidden_faces(shares: &[(BoxFace, f64)]) -> Vec<BoxFace> {
     shares.iter().filter(|(_, share)| *share >= MIN_HIDDEN_SHARE).map(|(face, _)| *face).collect()
+}
+
+/// A lying tool's end is hidden where at least this share of its edge's
+/// samples sees something nearer just outside it **(decision)**: an end is
+/// as narrow as the shaft, a centimetre on a pen, and an occluder's outline
+/// crossing it at a slant leaves a third of its samples seeing the table
+/// (seed 6164 of the occluded trials, 6 of 9 hidden).
+pub const MIN_HIDDEN_END_SHARE: f64 = 0.5;
+
+/// The one end of `bbox` (a level face across its longest edge; `shares`
+/// are its level faces') at least [`MIN_HIDDEN_END_SHARE`] hidden; none
+/// where neither end or both are.
+pub fn hidden_end(bbox: &OrientedBox3, shares: &[(BoxFace, f64)]) -> Option<BoxFace> {
+    let long = bbox.size.imax();
+    let ends: Vec<BoxFace> =
+        shares.iter().filter(|(face, share)| face.axis == long && *share >= MIN_HIDDEN_END_SHARE).map(|(face, _)| *face).collect();
+    let [end] = ends[..] else { return None };
+    Some(end)
 }
 
 /// `bbox` grown out past its one hidden face ([`hidden_face_shares`]: the
@@ -213,6 +238,14 @@ fn grown_past_face(
 ) -> Option<OrientedBox3> {
     let other = shares.iter().map(|(f, _)| f.axis).find(|axis| *axis != face.axis)?;
     let length = if bbox.size[other] <= stroke_m { at_least_m } else { stroke_m - 2.0 * clearance_m };
+    Some(grown_to_length_past(bbox, face, length, others))
+}
+
+/// `bbox` lengthened out past `face` to `length` across it, the face
+/// opposite kept where it is, the growth cut back in steps of
+/// [`GROWTH_STEP_M`] until it is clear of the `others`' boxes (each less
+/// [`NEIGHBOUR_BOX_SLACK_M`]): the object cannot reach into its neighbours.
+pub fn grown_to_length_past(bbox: &OrientedBox3, face: BoxFace, length: f64, others: &[OrientedBox3]) -> OrientedBox3 {
     let outward = face.outward(bbox);
     let grown_face = bbox.center + outward * bbox.size[face.axis] / 2.0;
     // The slab between the box's face and `growth` past it.
@@ -226,7 +259,7 @@ fn grown_past_face(
     while growth > 0.0 && others.iter().any(|o| intersection_volume(&slab(growth), o) > 0.0) {
         growth -= GROWTH_STEP_M;
     }
-    Some(lengthened_past(bbox, face, bbox.size[face.axis] + growth))
+    lengthened_past(bbox, face, bbox.size[face.axis] + growth)
 }
 
 /// `bbox` lengthened out past `face` to at least `length` across it, the
@@ -446,5 +479,53 @@ mod tests {
         assert_eq!(BoxFace::facing(&shares, &phone(), &turned), Some(BoxFace { axis: 0, sign: 1.0 }));
         assert_eq!(BoxFace::facing(&shares, &phone(), &-Vector3::y()), Some(BoxFace { axis: 1, sign: -1.0 }));
         assert_eq!(BoxFace::facing(&shares, &phone(), &Vector3::z()), None, "the top is not a level face");
+    }
+
+    /// A pen 140 x 10 x 10 mm along x on the table under the camera.
+    fn pen() -> OrientedBox3 {
+        level_box(Point3::new(0.0, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.14, 0.01, 0.01))
+    }
+
+    #[test]
+    fn a_pens_one_end_an_occluder_hides_is_its_hidden_end_and_the_box_grows_past_it_to_a_length() {
+        // The plate hides the pen past x = 0.02: the seen part is 90 mm of it.
+        let depth = depth_of(&[pen(), plate_over(0.02)]);
+        let seen = level_box(Point3::new(-0.025, 0.0, TABLE_DEPTH_M - 0.005), Vector3::new(0.09, 0.01, 0.01));
+        let shares = hidden_face_shares(&seen, &depth, &camera(), &Vector3::z()).expect("lies on a face");
+        let end = hidden_end(&seen, &shares).expect("one end hidden");
+        assert_eq!(end, BoxFace { axis: 0, sign: 1.0 });
+        // In the open neither end is hidden; with both ends cut, neither is the hidden one.
+        assert_eq!(hidden_end(&pen(), &shares_seen(&pen(), &depth_of(&[pen()]))), None);
+        let both = [(BoxFace { axis: 0, sign: 1.0 }, 0.6), (BoxFace { axis: 0, sign: -1.0 }, 0.5), (BoxFace { axis: 1, sign: 1.0 }, 0.0)];
+        assert_eq!(hidden_end(&seen, &both), None);
+        // A long side hidden is no end; an end two thirds hidden (an outline crossing it at a slant) is.
+        let side = [(BoxFace { axis: 1, sign: 1.0 }, 1.0), (BoxFace { axis: 0, sign: 1.0 }, 0.0), (BoxFace { axis: 0, sign: -1.0 }, 0.0)];
+        assert_eq!(hidden_end(&seen, &side), None);
+        let slant = [(BoxFace { axis: 0, sign: -1.0 }, 6.0 / 9.0), (BoxFace { axis: 0, sign: 1.0 }, 0.0), (BoxFace { axis: 1, sign: 1.0 }, 0.3)];
+        assert_eq!(hidden_end(&seen, &slant), Some(BoxFace { axis: 0, sign: -1.0 }));
+        // Grown past the hidden end to 130 mm, the seen end at x = -70 mm kept.
+        let grown = grown_to_length_past(&seen, end, 0.13, &[]);
+        assert!((grown.size - Vector3::new(0.13, 0.01, 0.01)).norm() < 1e-12, "{grown:?}");
+        assert!((grown.center.x - grown.size.x / 2.0 + 0.07).abs() < 1e-12, "the seen end stays: {grown:?}");
+        // A neighbour's box from x = 0.04 stops it there, less its slack.
+        let neighbour = level_box(Point3::new(0.07, 0.0, TABLE_DEPTH_M - 0.05), Vector3::new(0.06, 0.1, 0.1));
+        let stopped = grown_to_length_past(&seen, end, 0.13, &[neighbour]);
+        let far_end = stopped.center.x + stopped.size.x / 2.0;
+        let stop = 0.04 + NEIGHBOUR_BOX_SLACK_M;
+        assert!(far_end <= stop + 1e-9 && far_end > stop - GROWTH_STEP_M, "{stopped:?}");
+        // A box already as long is kept.
+        assert_eq!(grown_to_length_past(&pen(), end, 0.13, &[]), pen());
+    }
+
+    #[test]
+    fn the_nearest_face_to_an_outward_direction_is_found_on_any_axis_and_side() {
+        let turned = OrientedBox3 { rotation: Rotation3::from_axis_angle(&Vector3::z_axis(), 0.3), ..pen() };
+        let along = turned.rotation * Vector3::x();
+        assert_eq!(BoxFace::nearest(&turned, &along), BoxFace { axis: 0, sign: 1.0 });
+        assert_eq!(BoxFace::nearest(&turned, &-along), BoxFace { axis: 0, sign: -1.0 });
+        assert_eq!(BoxFace::nearest(&turned, &Vector3::new(0.0, 0.0, -2.0)), BoxFace { axis: 2, sign: -1.0 });
+        for face in [BoxFace { axis: 1, sign: 1.0 }, BoxFace { axis: 1, sign: -1.0 }] {
+            assert_eq!(BoxFace::nearest(&turned, &face.outward(&turned)), face);
+        }
     }
 }

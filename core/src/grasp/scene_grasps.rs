@@ -58,7 +58,9 @@
 //! ([`stops_short_of_thin_shaft_axis`]). A long fruit's grasps closing along its length
 //! are kept only where none across it is ([`family_sphere::LONG_FRUIT_RATIO`]), and a half-hidden
 //! box's grasps coming in through its hidden face only where none from elsewhere is
-//! ([`comes_through_hidden_face`]).
+//! ([`comes_through_hidden_face`]). Where a pen whose one end an occluder
+//! hides has no grasp on its seen part, its grasps past that end, on its box
+//! lengthened to a pen's shortest length, are tried ([`past_hidden_end`]).
 //!
 //! # Bad input
 //!
@@ -84,6 +86,7 @@ use super::filters::{FilterConfig, Reachability, Rejection};
 use super::frame_alignment::{align_object_frame, validate_box, validate_gravity};
 use super::gripper_collision::{Collision, CollisionConfig, CollisionWorld, Obstacle, TablePlane, TargetShape};
 use super::stability_score::{DEFAULT_ALPHA, stability};
+use super::hidden_faces::{BoxFace, grown_to_length_past};
 use super::{
     GeneratorInput, Grasp, ObjectFrame, SamplingDensity, family_box, family_container, family_curved, family_cylinder,
     family_ring, family_sphere, family_tool,
@@ -189,7 +192,9 @@ pub struct SceneObject {
     /// something nearer, where known ([`crate::occlusion::occluded_outline_fraction`]).
     pub hidden_outline: Option<f64>,
     /// The outward normal of the box's one level face an occluder hides,
-    /// where the depth image shows one ([`super::hidden_faces`]).
+    /// where the depth image shows one ([`super::hidden_faces`]): a box's
+    /// side, or the end of a lying pen ([`super::hidden_faces::hidden_end`]),
+    /// past which the planner looks where the seen part has no grasp.
     pub hidden_side: Option<Vector3<f64>>,
 }
 
@@ -617,7 +622,8 @@ pub(crate) fn object_at(objects: &[SceneObject], index: usize) -> Result<&SceneO
 }
 
 /// Alg. 4 for one object: the grasps of `objects[index]`, every other object
-/// an obstacle.
+/// an obstacle. Where none is kept on a pen whose one end is hidden, its
+/// box lengthened past that end is tried ([`past_hidden_end`]).
 ///
 /// # Errors
 ///
@@ -645,7 +651,7 @@ pub fn object_grasps(
         .map(|axis| frame.scene_from_object.rotation * axis);
     let preferred = |g: &Grasp| {
         length.is_none_or(|length| g.closing().dot(&length).abs() < 0.5)
-            && object.hidden_side.is_none_or(|outward| !comes_through_hidden_face(g, &outward))
+            && (frame.family == ShapeFamily::Tool || object.hidden_side.is_none_or(|outward| !comes_through_hidden_face(g, &outward)))
     };
     let first: Vec<Grasp> = candidates.iter().filter(|g| preferred(g)).copied().collect();
     if !first.is_empty() && first.len() < candidates.len() {
@@ -653,7 +659,49 @@ pub fn object_grasps(
             return Ok(found);
         }
     }
-    run(candidates)
+    let seen = run(candidates);
+    match (&seen, frame.family, object.hidden_side, family_tool::shortest_length_m(&object.class)) {
+        (Err(NoFeasibleGrasp { reason: InfeasibleReason::AllRejected { .. }, .. }), ShapeFamily::Tool, Some(outward), Some(length)) => {
+            past_hidden_end(objects, index, &outward, length, context, config, reach).or(seen)
+        }
+        _ => seen,
+    }
+}
+
+/// **(decision, beyond the thesis)** The grasps of a tool (`objects[index]`)
+/// whose one end an occluder hides ([`SceneObject::hidden_side`], its
+/// outward normal `outward`), on its box lengthened past that end to
+/// `length`, the tool's shortest ([`family_tool::shortest_length_m`]), and no
+/// further than its neighbours' boxes: tried where every grasp on the seen
+/// part is rejected. A pen half hidden behind a tall neighbour is seen
+/// beside it, where the palm, 105 mm across the shaft, meets the
+/// neighbour; past it the shaft goes on. The generator is given the
+/// lengthened box without points, so its handle is the whole length: a
+/// pen's shaft is the same all along, and the seen slices that the handle
+/// left out as thinner are where the occluder's outline or the tip thins
+/// what the camera sees (the pen of seed 11352 of the occluded trials,
+/// whose holding grasps lie there, was not gained with the grasps past the
+/// seen end alone).
+fn past_hidden_end(
+    objects: &[SceneObject],
+    index: usize,
+    outward: &Vector3<f64>,
+    length: f64,
+    context: &SceneContext,
+    config: &GoalGraspConfig,
+    reach: &dyn Reachability,
+) -> Result<ObjectGrasps, NoFeasibleGrasp> {
+    let object = &objects[index];
+    let others: Vec<OrientedBox3> = objects.iter().enumerate().filter(|(i, _)| *i != index).map(|(_, o)| o.bbox).collect();
+    let face = BoxFace::nearest(&object.bbox, outward);
+    let bbox = grown_to_length_past(&object.bbox, face, length, &others);
+    let mut lengthened = objects.to_vec();
+    lengthened[index].bbox = bbox;
+    let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
+    let gravity = validate_gravity(&context.gravity).map_err(fail)?;
+    let unseen = SceneObject { points: Vec::new(), ..lengthened[index].clone() };
+    let (frame, candidates) = generate_candidates(&unseen, &gravity, context.table.as_ref(), context.viewpoint.as_ref(), config).map_err(fail)?;
+    filter_and_score(&lengthened, index, candidates, Some(frame.family), TargetShape::for_frame(&frame), context, config, reach)
 }
 
 /// Alg. 4 for the whole scene: [`object_grasps`] for every object, in order.
@@ -1871,6 +1919,28 @@ mod tests {
         // A screwdriver's handle is not a thin shaft, and only tools have shafts.
         assert!(!stops_short_of_thin_shaft_axis(&pinch(0.017, 0.016), tool, &shaft(0.017)));
         assert!(!stops_short_of_thin_shaft_axis(&pinch(0.006, 0.0054), Some(ShapeFamily::Cylinder), &shaft(0.006)));
+    }
+
+    #[test]
+    fn a_pen_seen_only_beside_a_tall_box_is_grasped_past_its_hidden_end() {
+        // 60 mm of a pen seen along x, from x = -40 to 20 mm; a box 15 cm tall 30 mm beside its shaft from
+        // x = -60 to 40 mm, where the palm (105 mm across the shaft) meets it.
+        let pen = resting("pen", -0.01, Vector3::new(0.06, 0.011, 0.011));
+        let mut tall = resting("large_box", -0.01, Vector3::new(0.1, 0.15, 0.06));
+        tall.bbox.center.z = 0.8 + 0.0055 + 0.03 + 0.03;
+        let plan = |target: SceneObject| object_grasps(&[target, tall.clone()], 0, &context(), &GoalGraspConfig::default(), &AnyPoseReachable);
+        let seen_only = plan(pen.clone()).expect_err("no grasp on the seen part");
+        assert!(matches!(seen_only.reason, InfeasibleReason::AllRejected { .. }), "{seen_only}");
+        // With its +x end hidden, the shaft goes on past it to the pen's shortest length: there the palm is clear.
+        let found = plan(pen.clone().with_hidden_side(Some(Vector3::x()))).expect("grasps past the hidden end");
+        let far_end = 0.02 + family_tool::PEN_SHORTEST_LENGTH_M - 0.06;
+        for g in &found.grasps {
+            assert!(g.translation.x > 0.04 && g.translation.x < far_end, "{:?} not on the shaft past the box", g.translation);
+            assert!(g.closing().x.abs() < 1e-9, "closes across the shaft");
+        }
+        // A screwdriver's hidden part may be its blade: no length is assumed.
+        let screwdriver = SceneObject { class: "screwdriver".into(), ..pen.with_hidden_side(Some(Vector3::x())) };
+        assert!(plan(screwdriver).is_err());
     }
 
     #[test]

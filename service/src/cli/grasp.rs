@@ -12,7 +12,8 @@ use handover_core::grasp::{
 };
 use handover_core::grasp::box_completion::complete_symmetric_box;
 use handover_core::grasp::box_refinement::{lengthen_hidden_side, levelled_box, refine_box_among, rest_on_table, turned_to_seen_footprint};
-use handover_core::grasp::hidden_faces::{completed_from_seen_top, hidden_face_shares, hidden_faces};
+use handover_core::grasp::hidden_faces::{completed_from_seen_top, hidden_end, hidden_face_shares, hidden_faces};
+use handover_core::grasp::family_tool::shortest_length_m;
 use handover_core::occlusion::occluded_outline_fraction;
 use handover_core::grasp::unrefined_box::{MIN_POINTS as MIN_REBUILT_POINTS, unrefined_object_box};
 use handover_core::gripper_geometry::XARM_GRIPPER;
@@ -121,6 +122,8 @@ pub const SEEN_FACE_CLEARANCE_M: f64 = 0.003;
 /// ([`turned_to_seen_footprint`]), from the seen top where it shows that face
 /// hidden too ([`completed_from_seen_top`]); where no one face is, RCV's turned
 /// box with its longer level side taken as at least [`HIDDEN_SIDE_AT_LEAST_M`]),
+/// a lying pen's one end the depth image shows hidden kept as its hidden side
+/// ([`hidden_end`]; the planner looks past it where the seen part has no grasp),
 /// and every upright box but a curved object's grown down onto the table
 /// when it floats just above it ([`rest_on_table`]).
 pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &SceneContext) -> Vec<SceneObject> {
@@ -176,6 +179,10 @@ pub fn scene_objects(frame: &RgbdFrame, detections: &[Detection3d], context: &Sc
                             Some((grown, outward)) => (grown, Some(outward)),
                             None => (lengthen_hidden_side(&turned, &context.gravity, HIDDEN_SIDE_AT_LEAST_M), None),
                         }
+                    } else if family == ShapeFamily::Tool && shortest_length_m(&d.class).is_some() {
+                        // A lying pen whose one end an occluder hides: the planner may look past it.
+                        let hidden_end = shares_of(&fitted).and_then(|shares| hidden_end(&fitted, &shares)).map(|end| end.outward(&fitted));
+                        (fitted, hidden_end)
                     } else {
                         (fitted, None)
                     };
@@ -1152,6 +1159,38 @@ mod tests {
             let counted = diagnosis.true_box_grasps.expect("counted");
             assert!(counted.candidates >= TRUE_BOX_CANDIDATES * 9 / 10, "{}: {counted:?}", class.name());
             assert_eq!(counted.holding > 0, some_hold, "{}: {counted:?}", class.name());
+        }
+    }
+
+    #[test]
+    fn a_pen_half_hidden_beside_a_large_cylinder_is_grasped_past_the_end_the_depth_image_shows_hidden() {
+        let kinematics = XArm7Kinematics::new();
+        let rule = robot_io::sim::grasp_rule::GraspRule::default();
+        // Seeds where every grasp on the seen part of the pen meets the cylinder.
+        const SEEDS: [u64; 4] = [19, 20, 44, 83];
+        for seed in SEEDS {
+            let request =
+                SceneRequest { classes: vec![ObjectClass::Pen, ObjectClass::LargeCylinder], target_occlusion: Some(0.5), ..SceneRequest::new(seed, 2) };
+            let (scene, context, perceived) = perceived_scene(&request);
+            let base_from_camera = scene.camera.base_from_camera;
+            let target = scene.object(TARGET_ID).expect("target");
+            let truth = target.box_in_base();
+            let mut objects = scene_objects(&perceived.frame, &perceived.detections, &context);
+            let index = objects.iter().position(|o| o.class == "pen").expect("the pen is detected");
+            let seen = objects[index].bbox.transformed(&base_from_camera);
+            let outward = base_from_camera.rotation * objects[index].hidden_side.expect("the depth image shows the end the cylinder hides");
+            // Along the shaft, towards the part the camera does not see.
+            let shaft = truth.rotation.matrix().column(truth.size.imax()).into_owned();
+            assert!(outward.dot(&shaft).abs() > 0.95, "seed {seed}: {outward:?} is not along the shaft {shaft:?}");
+            assert!(outward.dot(&(truth.center - seen.center)) > 0.01, "seed {seed}: the pen goes on the other way");
+            let planned = plan(GraspMethod::Goalgrasp, &objects, "pen", &context, &kinematics).expect("grasps past the hidden end");
+            let best = planned.grasps.first().expect("a grasp");
+            let world = robot_io::sim::grasp_rule::GraspWorld::new(&scene).expect("world");
+            let outcome = rule.evaluate_in(&world, target.id, &(base_from_camera * best.tool_pose(&XARM_GRIPPER)), grasp_opening(best)).expect("evaluated");
+            assert!(outcome.holds, "seed {seed}: {:?}", outcome.failure);
+            // Without the hidden end, none.
+            objects[index].hidden_side = None;
+            assert!(plan(GraspMethod::Goalgrasp, &objects, "pen", &context, &kinematics).is_err(), "seed {seed}: the seen box has a grasp");
         }
     }
 
