@@ -35,10 +35,10 @@ pub const MIN_HANDLE_POINTS: usize = 20;
 /// short ([`shortest_length_m`]).
 pub const PEN_SHORTEST_LENGTH_M: f64 = 0.13;
 
-/// The shortest length a tool of `class` has, where it is known: a pen's
-/// shaft is the same all along, so the part an occluder hides can be
-/// grasped as the part seen. None for a screwdriver, whose hidden part may
-/// be its thin blade.
+/// The shortest length a tool of `class` has, where it is known: a pen is
+/// nearly as thick all along (its tip a little thinner), so the part an
+/// occluder hides can be grasped as the part seen. None for a screwdriver,
+/// whose hidden part may be its thin blade.
 pub fn shortest_length_m(class: &str) -> Option<f64> {
     (class == "pen").then_some(PEN_SHORTEST_LENGTH_M)
 }

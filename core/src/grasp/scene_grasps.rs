@@ -677,11 +677,11 @@ pub fn object_grasps(
 /// beside it, where the palm, 105 mm across the shaft, meets the
 /// neighbour; past it the shaft goes on. The generator is given the
 /// lengthened box without points, so its handle is the whole length: a
-/// pen's shaft is the same all along, and the seen slices that the handle
-/// left out as thinner are where the occluder's outline or the tip thins
-/// what the camera sees (the pen of seed 11352 of the occluded trials,
-/// whose holding grasps lie there, was not gained with the grasps past the
-/// seen end alone).
+/// pen's tip is thinner than its body, but not so thin that the fingers
+/// close on nothing, as a screwdriver's blade is. The seen part is tried
+/// again with it: the pen of seed 11352 of the occluded trials, held by a
+/// grasp on its seen part, was not gained with the grasps past the seen
+/// end alone.
 fn past_hidden_end(
     objects: &[SceneObject],
     index: usize,
