@@ -11,8 +11,7 @@
 //! z extents, and the handle is the run of consecutive slices around the
 //! thickest one that are at least [`HANDLE_THICKNESS_FRACTION`] as thick.
 //! Without enough points (fewer than [`MIN_HANDLE_POINTS`]) the whole length
-//! is used, and a pen's handle is always its whole length
-//! ([`handle_is_whole_length`]). Around the handle the poses are those of the cylinder's side
+//! is used. Around the handle the poses are those of the cylinder's side
 //! (X to the axis, Y = X x y, w = 2r, d = r with r = min(x, z edges)/2, plus
 //! a tilted copy; the handle is the thickest part, so the box's cross-section
 //! is the handle's), all of `candidates_per_object` on the handle, half of it
@@ -44,21 +43,11 @@ pub fn shortest_length_m(class: &str) -> Option<f64> {
     (class == "pen").then_some(PEN_SHORTEST_LENGTH_M)
 }
 
-/// Whether a tool of `class` is grasped anywhere along its length, not only
-/// on the handle its points show **(decision, beyond Alg. 8)**: a pen, which
-/// is nearly as thick all along (its tip a little thinner). On a pen the
-/// handle rule left out the slices it saw thinner, its tip or where an
-/// occluder's outline thins what the camera sees; with the whole length,
-/// 5 more pens of the 3,535 grasp trials held and 1 fewer (models/README).
-pub fn handle_is_whole_length(class: &str) -> bool {
-    class == "pen"
-}
-
 /// Candidate grasps in the object frame (Alg. 8).
 pub fn generate(input: &GeneratorInput<'_>) -> Vec<Grasp> {
     let h = input.frame.half_extents;
     let r = h.x.min(h.z);
-    let (y_lo, y_hi) = if handle_is_whole_length(input.class) { (-h.y, h.y) } else { handle_range(input.points_in_object, h.y) };
+    let (y_lo, y_hi) = handle_range(input.points_in_object, h.y);
     let n = (input.density.candidates_per_object / 2).max(1);
     let mut rng = input.rng();
     let depth = round_side_depth(r, input.max_depth_m);
@@ -188,23 +177,6 @@ mod tests {
         }
         // Without points, the whole shaft.
         assert_eq!(handle_range(&[], 0.1), (-0.1, 0.1));
-    }
-
-    #[test]
-    fn a_pens_grasps_span_its_whole_length_where_a_screwdrivers_stay_on_its_handle() {
-        // The same points, thick on y in [0, 0.1] and thin below: a screwdriver's grasps stay on the thick part,
-        // a pen's spread over the whole shaft.
-        let points = screwdriver_points();
-        let f = frame_at_origin(ShapeFamily::Tool, Vector3::new(0.015, 0.1, 0.015));
-        let grasps = |class| {
-            let input = GeneratorInput { class, points_in_object: &points, gravity_in_object: Vector3::z_axis(), ..plain_input(&f, 400) };
-            generate(&input)
-        };
-        assert!(grasps("screwdriver").iter().all(|g| g.translation.y > 0.0));
-        let pen = grasps("pen");
-        assert!(pen.iter().any(|g| g.translation.y < -0.05) && pen.iter().any(|g| g.translation.y > 0.05));
-        assert!(pen.iter().all(|g| g.translation.y.abs() < 0.1));
-        assert!(handle_is_whole_length("pen") && !handle_is_whole_length("screwdriver"));
     }
 
     #[test]
