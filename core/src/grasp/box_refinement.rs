@@ -216,7 +216,7 @@ pub const ROUND_TOP_RATIO: f64 = 1.1;
 /// came 40 mm tall and 39 and 40 mm wide: taken as lying, it was not refitted,
 /// and the grasp at its centre closed on the bottle's cap (seed 4094).
 fn stands_upright(bbox: &OrientedBox3, g: &Vector3<f64>) -> bool {
-    let (vertical, cos) = axis_nearest_gravity(bbox, g);
+    let (vertical, cos) = axis_nearest(bbox, g);
     if cos.abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return false;
     }
@@ -1357,7 +1357,7 @@ pub fn turned_to_seen_footprint(bbox: &OrientedBox3, seen: &OrientedBox3, gravit
 /// finite turn, is returned as it was.
 pub fn levelled_box(bbox: &OrientedBox3, gravity: &Vector3<f64>) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
-    let (axis, cos) = axis_nearest_gravity(bbox, &g);
+    let (axis, cos) = axis_nearest(bbox, &g);
     if cos.abs() >= UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return *bbox;
     }
@@ -1368,11 +1368,12 @@ pub fn levelled_box(bbox: &OrientedBox3, gravity: &Vector3<f64>) -> OrientedBox3
     }
 }
 
-/// The box's axis nearest to `g` (a unit vector) and the cosine between
-/// them, signed: negative where the axis points against `g`.
-fn axis_nearest_gravity(bbox: &OrientedBox3, g: &Vector3<f64>) -> (usize, f64) {
+/// The box's axis nearest to the direction `d` (gravity, or a face's
+/// outward normal) and their dot product, signed: negative where the axis
+/// points against `d` (the cosine between them where `d` is a unit vector).
+pub(crate) fn axis_nearest(bbox: &OrientedBox3, d: &Vector3<f64>) -> (usize, f64) {
     let m = bbox.rotation.matrix();
-    (0..3).map(|i| (i, m.column(i).dot(g))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).unwrap_or((0, 0.0))
+    (0..3).map(|i| (i, m.column(i).dot(d))).max_by(|a, b| a.1.abs().total_cmp(&b.1.abs())).unwrap_or((0, 0.0))
 }
 
 /// A box axis within this angle of gravity counts as vertical for [`rest_on_table`], degrees.
@@ -1395,7 +1396,7 @@ pub fn rest_on_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TableP
 /// [`rest_on_table`] for gaps up to `max_gap_m`.
 fn grown_down_to_table(bbox: &OrientedBox3, gravity: &Vector3<f64>, table: &TablePlane, max_gap_m: f64) -> OrientedBox3 {
     let Some(g) = gravity.try_normalize(1e-12) else { return *bbox };
-    let (axis, cos) = axis_nearest_gravity(bbox, &g);
+    let (axis, cos) = axis_nearest(bbox, &g);
     if cos.abs() < UPRIGHT_TOLERANCE_DEG.to_radians().cos() {
         return *bbox;
     }

@@ -24,7 +24,7 @@ use crate::geometry::box_iou::intersection_volume;
 use crate::occlusion::OCCLUDER_NEARER_M;
 use crate::oriented_box::OrientedBox3;
 
-use super::box_refinement::level_axes;
+use super::box_refinement::{axis_nearest, level_axes};
 
 /// Points sampled along each level face's top edge.
 pub const EDGE_SAMPLES: usize = 9;
@@ -55,9 +55,8 @@ impl BoxFace {
 
     /// The face of `bbox` whose outward normal is nearest `outward`.
     pub fn nearest(bbox: &OrientedBox3, outward: &Vector3<f64>) -> BoxFace {
-        let along = |axis: usize| bbox.rotation.matrix().column(axis).dot(outward);
-        let axis = (0..3).max_by(|a, b| along(*a).abs().total_cmp(&along(*b).abs())).unwrap_or(0);
-        BoxFace { axis, sign: if along(axis) < 0.0 { -1.0 } else { 1.0 } }
+        let (axis, along) = axis_nearest(bbox, outward);
+        BoxFace { axis, sign: if along < 0.0 { -1.0 } else { 1.0 } }
     }
 
     /// Of the faces in `shares` (level faces of `bbox`), the one whose outward

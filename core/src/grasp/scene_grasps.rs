@@ -660,9 +660,10 @@ pub fn object_grasps(
         }
     }
     let seen = run(candidates);
-    match (&seen, frame.family, object.hidden_side, family_tool::shortest_length_m(&object.class)) {
-        (Err(NoFeasibleGrasp { reason: InfeasibleReason::AllRejected { .. }, .. }), ShapeFamily::Tool, Some(outward), Some(length)) => {
-            past_hidden_end(objects, index, &outward, length, context, config, reach).or(seen)
+    // Only a tool has a shortest length.
+    match (&seen, object.hidden_side, family_tool::shortest_length_m(&object.class)) {
+        (Err(NoFeasibleGrasp { reason: InfeasibleReason::AllRejected { .. }, .. }), Some(outward), Some(length)) => {
+            past_hidden_end(objects, index, &outward, length, &gravity, context, config, reach).or(seen)
         }
         _ => seen,
     }
@@ -682,11 +683,13 @@ pub fn object_grasps(
 /// again with it: the pen of seed 11352 of the occluded trials, held by a
 /// grasp on its seen part, was not gained with the grasps past the seen
 /// end alone.
+#[allow(clippy::too_many_arguments)]
 fn past_hidden_end(
     objects: &[SceneObject],
     index: usize,
     outward: &Vector3<f64>,
     length: f64,
+    gravity: &Unit<Vector3<f64>>,
     context: &SceneContext,
     config: &GoalGraspConfig,
     reach: &dyn Reachability,
@@ -698,9 +701,8 @@ fn past_hidden_end(
     let mut lengthened = objects.to_vec();
     lengthened[index].bbox = bbox;
     let fail = |reason| NoFeasibleGrasp { object: Some(index), class: object.class.clone(), reason };
-    let gravity = validate_gravity(&context.gravity).map_err(fail)?;
     let unseen = SceneObject { points: Vec::new(), ..lengthened[index].clone() };
-    let (frame, candidates) = generate_candidates(&unseen, &gravity, context.table.as_ref(), context.viewpoint.as_ref(), config).map_err(fail)?;
+    let (frame, candidates) = generate_candidates(&unseen, gravity, context.table.as_ref(), context.viewpoint.as_ref(), config).map_err(fail)?;
     filter_and_score(&lengthened, index, candidates, Some(frame.family), TargetShape::for_frame(&frame), context, config, reach)
 }
 
